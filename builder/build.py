@@ -132,7 +132,7 @@ def finish_ruleset(rules: RuleSet, shapes: np.ndarray, seed: int, level: int, n_
 
 
 def build_tiling(out: str | os.PathLike, seed: int = 0, n_solutions: int = 12,
-                 workers: int | None = None, rank_level: int = 3, rank_roots: int = 1,
+                 workers: int | None = None, rank_level: int = 3, rank_roots: int = 2,
                  progress: bool = True) -> dict:
     """Build and write the tiling table; returns the build report."""
     t0 = time.perf_counter()

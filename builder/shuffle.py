@@ -127,3 +127,72 @@ def check_tiling(cells: np.ndarray, owner: np.ndarray, tiles: np.ndarray) -> lis
 def patch_cells(radius: int) -> np.ndarray:
     """Fine cells of the regular hextiles within coarse hex distance ``radius``."""
     return (hx.mul_alpha(hx.hexagon(radius))[:, None, :] + hx.HEXTILE[None]).reshape(-1, 2)
+
+
+# ---------------------------------------------------------------- per-tile exhaustive check
+def corner_pairs(words: list[int]) -> list[tuple[int, int]]:
+    """(in-word, out-word) pairs of equal popcount that can meet at one corner of a tile."""
+    return [(a, b) for a in words for b in words if bin(a).count("1") == bin(b).count("1")]
+
+
+def tile0_rows() -> tuple[np.ndarray, np.ndarray]:
+    """Tile 0's (receive, donate) rows at its three modifier corners: (3, 4, 2) each.
+
+    Tile 0 is h_i at its own point (in A, out C), h_j at the point of tile -e1 (in B,
+    out A) and h_k at the point of tile -e2 (in C, out B).
+    """
+    tp = triple_point()
+    e1, e2 = tp.tiles[1], tp.tiles[2]
+    shift = [np.zeros(2, np.int64), hx.mul_alpha(-e1), hx.mul_alpha(-e2)]
+    ins, outs = (0, 1, 2), (2, 0, 1)
+    recv = np.stack([tp.rows[w] + s for w, s in zip(ins, shift)])
+    give = np.stack([tp.rows[w] + s for w, s in zip(outs, shift)])
+    return recv, give
+
+
+def shapes_valid(in_words: np.ndarray, out_words: np.ndarray) -> np.ndarray:
+    """Validity (37 cells, connected, simply connected) of tile 0 for many word configurations.
+
+    Parameters (M, 3): in- and out-words at tile 0's three corners. Vectorized flood fills
+    over a radius-6 cell region.
+    """
+    region = hx.hexagon(6)
+    key = {k: i for i, k in enumerate(hx.cell_keys(region).tolist())}
+    nb = np.array([[key.get(k, -1) for k in hx.cell_keys(c + hx.NEIGHBOURS).tolist()]
+                   for c in region])                                   # (R, 6)
+    recv, give = tile0_rows()
+
+    def idx(cells: np.ndarray) -> np.ndarray:
+        flat = hx.cell_keys(cells.reshape(-1, 2)).tolist()
+        return np.array([key[k] for k in flat]).reshape(cells.shape[:-1])
+
+    recv_i, give_i = idx(recv), idx(give)                               # (3, 4)
+    m = len(in_words)
+    shape = np.zeros((m, len(region)), dtype=bool)
+    shape[:, idx(hx.HEXTILE)] = True
+    bits = np.arange(4)
+    for c in range(3):
+        on = (in_words[:, c, None] >> bits) & 1 == 1
+        off = (out_words[:, c, None] >> bits) & 1 == 1
+        rows = np.arange(m)[:, None].repeat(4, 1)
+        shape[rows[off], np.broadcast_to(give_i[c], (m, 4))[off]] = False
+        shape[rows[on], np.broadcast_to(recv_i[c], (m, 4))[on]] = True
+
+    def flood(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
+        reach = seed & mask
+        while True:
+            padded = np.concatenate([reach, np.zeros((m, 1), bool)], 1)   # index -1 -> False
+            grown = mask & (reach | padded[:, nb].any(2))
+            if (grown == reach).all():
+                return reach
+            reach = grown
+
+    count_ok = shape.sum(axis=1) == hx.LAMBDA
+    seed = np.zeros_like(shape)
+    seed[:, key[hx.cell_keys(np.zeros(2, np.int64)).item()]] = True   # centre stays in the tile
+    connected = (flood(shape, seed) == shape).all(axis=1)
+    hole_free = ~shape
+    border = np.broadcast_to(hx.hex_distance(region) == 6, shape.shape)
+    outside = flood(hole_free, border)
+    simply = (outside == hole_free).all(axis=1)
+    return count_ok & connected & simply

@@ -58,12 +58,20 @@ def save_table(path: str | os.PathLike, arrays: dict[str, np.ndarray], meta: dic
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
             zf.writestr(info, json.dumps(meta, sort_keys=True, indent=1))
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return meta["checksum"]
+
+
+def publish(tmp: str, path: str | os.PathLike) -> None:
+    """Give a finished temp file the usual permissions (0666 & ~umask) and rename it into place."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
+    os.replace(tmp, path)
 
 
 def load_table(path: str | os.PathLike, kind: str | None = None) -> tuple[dict[str, np.ndarray], dict]:

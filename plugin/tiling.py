@@ -198,18 +198,23 @@ def _cells_in_window(placement: Placement, reach: float) -> np.ndarray:
     return np.concatenate(out)
 
 
-def centroids(tiling: str, n: int, seed: int | None = 0, table: str | os.PathLike | None = None,
-              rotation: float | None = None) -> np.ndarray:
-    """Tile centroids of one of the four tilings in [0,1)^2, about n of them.
-
-    The tiling is scaled so that one tile has area 1/n and placed by a random rigid
-    motion drawn from ``seed``. Returns float64 (M, 2), M ~ n (M fluctuates with the
-    placement; it is not forced to n).
-    """
+def _validate(tiling: str, n) -> None:
     if tiling not in TILINGS:
         raise ValueError(f"unknown tiling '{tiling}'; choose one of {', '.join(TILINGS)}")
-    if int(n) != n or n <= 0:
-        raise ValueError(f"n must be a positive integer, got {n}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+
+
+def window_tiles(tiling: str, n: int, seed: int | None = 0, table: str | os.PathLike | None = None,
+                 rotation: float | None = None) -> tuple[Placement, np.ndarray, np.ndarray]:
+    """Tiles of one of the four tilings near the unit square, scaled to area 1/n.
+
+    Returns (placement, cells, z): each tile's level-L cells (M, k, 2) (k = 1 for hextile
+    tilings, 3 for trihexes) and its limit centroid z (M,) in level-L units. The
+    placement is a random rigid motion drawn from ``seed`` (``rotation`` in radians
+    fixes the angle).
+    """
+    _validate(tiling, n)
     rng = np.random.default_rng(seed)
     til = load_tiling(table)
     if tiling in ("hexagon", "irregular-hextile"):
@@ -221,11 +226,22 @@ def centroids(tiling: str, n: int, seed: int | None = 0, table: str | os.PathLik
         z = hx.to_complex(cells)
         if tiling == "irregular-hextile":
             z = z + til.hextile_centroid[hx.cell_class(cells)]
-    else:
-        rules = til.rules(tiling)
-        pl = place(rules, tile_spacing(n, 3), rng, rotation)
-        anchors, types = tiles_in_window(rules, pl)
-        z = rules.centroids(anchors, types)
+        return pl, cells[:, None, :], z
+    rules = til.rules(tiling)
+    pl = place(rules, tile_spacing(n, 3), rng, rotation)
+    anchors, types = tiles_in_window(rules, pl)
+    return pl, anchors[:, None, :] + rules.cells[types], rules.centroids(anchors, types)
+
+
+def centroids(tiling: str, n: int, seed: int | None = 0, table: str | os.PathLike | None = None,
+              rotation: float | None = None) -> np.ndarray:
+    """Tile centroids of one of the four tilings in [0,1)^2, about n of them.
+
+    The tiling is scaled so that one tile has area 1/n and placed by a random rigid
+    motion drawn from ``seed``. Returns float64 (M, 2); M ~ n fluctuates with the
+    placement (it is not forced to n).
+    """
+    pl, _, z = window_tiles(tiling, n, seed, table, rotation)
     u = pl.to_unit(z)
     inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
     return np.stack([u.real[inside], u.imag[inside]], axis=-1)

@@ -1,0 +1,48 @@
+# trihex: `make demo` and `make test` do all set-up on a fresh Debian machine.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+
+# drjit's LLVM backend (variant llvm_ad_rgb) aborts with "LLVM ERROR: Cannot select ...
+# fminimum" on LLVM 14/15: it needs LLVM 19, found here or installed by `make llvm`.
+LLVM_CANDIDATES := /usr/lib/x86_64-linux-gnu/libLLVM.so.19.1 /usr/lib/aarch64-linux-gnu/libLLVM.so.19.1 \
+                   /usr/lib/llvm-19/lib/libLLVM.so.19.1
+FIND_LLVM = $$(for f in $${DRJIT_LIBLLVM_PATH:-} $(LLVM_CANDIDATES); do [ -f "$$f" ] && { echo "$$f"; break; }; done)
+WITH_LLVM = DRJIT_LIBLLVM_PATH="$(FIND_LLVM)"
+
+.PHONY: all setup llvm test demo fig2 clean
+
+all: test
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $@
+
+llvm:
+	@if [ -n "$(FIND_LLVM)" ]; then \
+	  echo "LLVM 19 for drjit: $(FIND_LLVM)"; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing libllvm19 (drjit's LLVM backend needs LLVM 19)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null; \
+	  [ -n "$(FIND_LLVM)" ] || { echo "error: libllvm19 installed but libLLVM.so.19.1 not found"; exit 1; }; \
+	else \
+	  echo "error: drjit's LLVM backend needs LLVM 19 (LLVM 14/15 abort with 'Cannot select ... fminimum')."; \
+	  echo "  fix: sudo apt-get update && sudo apt-get install -y libllvm19, then"; \
+	  echo "       export DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"; \
+	  exit 1; \
+	fi
+
+setup: $(VENV)/.installed llvm
+
+test: setup
+	$(WITH_LLVM) $(BIN)/python -m pytest
+
+demo: setup
+	$(WITH_LLVM) $(BIN)/trihex fig2 --out results/fig2
+
+clean:
+	rm -rf results .pytest_cache

@@ -1,0 +1,216 @@
+"""The ``trihex`` command line.
+
+Bad input ends with one line ``trihex <command>: error: ...`` on stderr and exit code 2;
+outputs are written atomically, so a failed run leaves no partial file.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from trihex import __version__
+from trihex.tablefile import TableError, publish
+from trihex.tiling import TILINGS
+
+
+class CLIError(Exception):
+    """A user-facing error: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _check_output(path: str | os.PathLike) -> Path:
+    """Fail fast (before any compute) when an output path cannot be written."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise CLIError(f"output {path} is a directory; give a file name")
+    if not parent.is_dir():
+        raise CLIError(f"cannot write {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise CLIError(f"cannot write {path}: directory {parent} is not writable")
+    return path
+
+
+def write_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write bytes to path through a temp file in the same directory and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        publish(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_npy(path: Path, array: np.ndarray) -> None:
+    buf = io.BytesIO()
+    np.save(buf, array)
+    write_atomic(path, buf.getvalue())
+
+
+def save_csv(path: Path, header: list[str], rows) -> None:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    write_atomic(path, buf.getvalue().encode())
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
+    return v
+
+
+def load_points(path: str) -> np.ndarray:
+    """Read an (N, 2) or (R, N, 2) .npy point file, with one-line errors."""
+    p = Path(path)
+    if not p.is_file():
+        raise CLIError(f"point file {p} not found")
+    try:
+        a = np.load(p, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise CLIError(f"point file {p} is not a readable .npy array ({exc})") from None
+    if a.ndim not in (2, 3) or a.shape[-1] != 2 or a.shape[-2] == 0:
+        raise CLIError(f"point file {p} has shape {a.shape}; expected (N, 2) or (R, N, 2)")
+    if not np.all(np.isfinite(a)):
+        raise CLIError(f"point file {p} contains NaN or infinite coordinates")
+    return a.astype(np.float64)
+
+
+# ------------------------------------------------------------------------------ commands
+def cmd_centroids(args) -> None:
+    from trihex.tiling import centroids
+    out = _check_output(args.out)
+    rot = None if args.rotation is None else np.radians(args.rotation)
+    pts = centroids(args.tiling, args.n, seed=args.seed, table=args.table, rotation=rot)
+    save_npy(out, pts)
+    print(f"wrote {len(pts)} {args.tiling} centroids to {out}")
+
+
+def cmd_spectrum(args) -> None:
+    from trihex import figures, spectrum
+    out = _check_output(args.out)
+    csv_out = _check_output(args.csv) if args.csv else None
+    sets = []
+    for f in args.points:
+        a = load_points(f)
+        sets.extend(a if a.ndim == 3 else [a])
+    if any((s < 0).any() or (s >= 1).any() for s in sets):
+        raise CLIError("points must lie in [0,1)^2")
+    spec = spectrum.periodogram(sets, nu_max=args.nu_max)
+    peak = spectrum.largest_peak(spectrum.peak_spectrum(sets, nu_max=args.nu_max))
+    title = args.title or ", ".join(Path(f).name for f in args.points)
+    figures.save_figure(figures.spectrum_figure(spec, title, nu_show=min(args.nu_max, 2.5)), out)
+    nu, mean, ani = spectrum.radial(spec)
+    if csv_out:
+        save_csv(csv_out, ["nu", "power", "anisotropy_db"], zip(nu, mean, ani))
+    print(f"N = {spec.n_mean:.0f}, {spec.realizations} sets; band power (0,0.5] = "
+          f"{spectrum.band_power(spec):.4f}; largest peak (nu >= 0.5, DC = 1) = {peak[0]:.4f} "
+          f"at nu = {peak[1]:.3f}; wrote {out}" + (f" and {csv_out}" if csv_out else ""))
+
+
+def cmd_fig2(args) -> None:
+    from trihex.fig2 import figure2
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"output {out} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    _check_output(out / "fig2.png")
+    figure2(out, n=args.n, realizations=args.realizations, table=args.table, progress=not args.quiet)
+
+
+def cmd_build(argv: list[str]) -> int:
+    try:
+        from trihex_builder.cli import main as build_main
+    except ImportError:
+        raise CLIError("the offline builder (trihex_builder) is not installed; "
+                       "run 'pip install -e .' from the repository") from None
+    return build_main(argv, prog="trihex build")
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="trihex", description="Tile-based sampling with user-specified Fourier spectra "
+                "(Wachtel et al. 2014): tiling, analysis and (later) Mitsuba 3 plugins.")
+    p.add_argument("--version", action="version", version=f"trihex {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    c = sub.add_parser("centroids", help="tile centroids of a tiling in [0,1)^2",
+                       description="Write float64 (M, 2) tile centroids in [0,1)^2 of a tiling scaled "
+                       "to n tiles per unit area, under a random rigid placement (M ~ n).")
+    c.add_argument("--tiling", required=True, choices=TILINGS, metavar="{" + ",".join(TILINGS) + "}")
+    c.add_argument("-n", type=_positive_int, required=True, help="tiles per unit area")
+    c.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
+    c.add_argument("--rotation", type=float, default=None,
+                   help="fix the rotation (degrees) instead of drawing it")
+    c.add_argument("--table", default=None, help="tiling table name or .npz path (default: tiling)")
+    c.add_argument("--out", required=True, help="output .npy file")
+    c.set_defaults(func=cmd_centroids)
+
+    s = sub.add_parser("spectrum", help="power spectrum figure of point sets",
+                       description="Exact-DFT periodogram averaged over the given point sets "
+                       "(each .npy is (N, 2) or (R, N, 2)); writes one figure with the power "
+                       "spectrum, radial power and anisotropy.")
+    s.add_argument("points", nargs="+", help=".npy point files (realizations)")
+    s.add_argument("--out", required=True, help="output .png")
+    s.add_argument("--csv", default=None, help="also write the radial curves as CSV")
+    s.add_argument("--nu-max", type=float, default=3.0, help="largest nu computed (default 3)")
+    s.add_argument("--title", default=None)
+    s.set_defaults(func=cmd_spectrum)
+
+    f = sub.add_parser("fig2", help="reproduce the paper's Fig. 2 (tilings and centroid spectra)",
+                       description="Tiling pictures, centroid spectra and largest peaks of the four "
+                       "tilings (paper Fig. 2 c-f).")
+    f.add_argument("--out", default="results/fig2", help="output directory (default results/fig2)")
+    f.add_argument("-n", type=_positive_int, default=4096, help="points per realization (default 4096)")
+    f.add_argument("--realizations", type=_positive_int, default=10, help="default 10")
+    f.add_argument("--table", default=None)
+    f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.set_defaults(func=cmd_fig2)
+
+    sub.add_parser("build", help="build tables (offline builder; see 'trihex build --help')",
+                   add_help=False)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = make_parser()
+    try:
+        if argv and argv[0] == "build":
+            return cmd_build(argv[1:])
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        args.func(args)
+        return 0
+    except (CLIError, TableError, ValueError) as exc:
+        cmd = argv[0] if argv else ""
+        print(f"trihex {cmd}: error: {exc}".replace("trihex : ", "trihex: "), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("trihex: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""The trihex command line: outputs and one-line errors with exit code 2."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "trihex.cli", *args], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+def _one_line_error(res):
+    assert res.returncode == 2, res.stderr
+    lines = [l for l in res.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and "error" in lines[0], res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test01_centroids_writes_npy(tmp_path):
+    out = tmp_path / "c.npy"
+    res = run("centroids", "--tiling", "irregular-trihex", "-n", "1000", "--seed", "2", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    pts = np.load(out)
+    assert pts.dtype == np.float64 and pts.shape[1] == 2 and abs(len(pts) - 1000) < 60
+
+
+@pytest.mark.parametrize("args", [
+    ["--tiling", "penrose", "-n", "100"],
+    ["--tiling", "trihex", "-n", "0"],
+    ["--tiling", "trihex", "-n", "-3"],
+    ["--tiling", "trihex", "-n", "abc"],
+])
+def test02_bad_arguments(tmp_path, args):
+    out = tmp_path / "c.npy"
+    _one_line_error(run("centroids", *args, "--out", str(out)))
+    assert not out.exists()
+
+
+def test03_unwritable_output(tmp_path):
+    res = run("centroids", "--tiling", "trihex", "-n", "100", "--out", str(tmp_path / "no" / "c.npy"))
+    _one_line_error(res)
+    assert "does not exist" in res.stderr
+
+
+def test04_table_errors(tmp_path):
+    out = tmp_path / "c.npy"
+    res = run("centroids", "--tiling", "trihex", "-n", "100", "--table", str(tmp_path / "x.npz"),
+              "--out", str(out))
+    _one_line_error(res)
+    assert "not found" in res.stderr
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"PK\x03\x04 this is not a table")
+    res = run("centroids", "--tiling", "trihex", "-n", "100", "--table", str(bad), "--out", str(out))
+    _one_line_error(res)
+    assert "corrupt" in res.stderr and not out.exists()
+
+
+def test05_spectrum_figure_and_csv(tmp_path):
+    rng = np.random.default_rng(0)
+    for i in range(2):
+        np.save(tmp_path / f"p{i}.npy", rng.random((500, 2)))
+    res = run("spectrum", str(tmp_path / "p0.npy"), str(tmp_path / "p1.npy"),
+              "--out", str(tmp_path / "s.png"), "--csv", str(tmp_path / "s.csv"))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "s.png").stat().st_size > 10000
+    rows = (tmp_path / "s.csv").read_text().splitlines()
+    assert rows[0] == "nu,power,anisotropy_db" and len(rows) > 20
+
+
+def test06_spectrum_bad_inputs(tmp_path):
+    np.save(tmp_path / "bad.npy", np.zeros((10, 3)))
+    _one_line_error(run("spectrum", str(tmp_path / "bad.npy"), "--out", str(tmp_path / "s.png")))
+    _one_line_error(run("spectrum", str(tmp_path / "none.npy"), "--out", str(tmp_path / "s.png")))
+    np.save(tmp_path / "out.npy", np.full((10, 2), 1.5))
+    _one_line_error(run("spectrum", str(tmp_path / "out.npy"), "--out", str(tmp_path / "s.png")))
+    assert not (tmp_path / "s.png").exists()
+
+
+def test07_help_texts():
+    for cmd in ([], ["centroids"], ["spectrum"], ["fig2"], ["build"]):
+        res = run(*cmd, "--help")
+        assert res.returncode == 0 and "usage" in res.stdout.lower(), cmd
