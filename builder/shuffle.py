@@ -61,19 +61,23 @@ def irregular_hextiles(modifiers: np.ndarray, assignment: np.ndarray) -> np.ndar
     return shapes
 
 
-def is_connected(cells: np.ndarray) -> bool:
-    """Edge-connectivity of a set of axial cells."""
-    keys = {tuple(c) for c in cells.tolist()}
-    start = next(iter(keys))
-    seen, queue = {start}, deque([start])
+def _reachable(allowed: set, start: list) -> set:
+    """Cells of ``allowed`` reachable from ``start`` through edge neighbours (BFS)."""
+    seen, queue = set(start), deque(start)
     while queue:
         q, r = queue.popleft()
         for dq, dr in hx.NEIGHBOURS.tolist():
             n = (q + dq, r + dr)
-            if n in keys and n not in seen:
+            if n in allowed and n not in seen:
                 seen.add(n)
                 queue.append(n)
-    return len(seen) == len(keys)
+    return seen
+
+
+def is_connected(cells: np.ndarray) -> bool:
+    """Edge-connectivity of a set of axial cells."""
+    keys = {tuple(c) for c in cells.tolist()}
+    return len(_reachable(keys, [next(iter(keys))])) == len(keys)
 
 
 def is_simply_connected(cells: np.ndarray) -> bool:
@@ -81,18 +85,9 @@ def is_simply_connected(cells: np.ndarray) -> bool:
     centre = hx.from_complex(hx.to_complex(cells).mean())
     rad = int(hx.hex_distance(cells - centre).max()) + 2
     box = hx.hexagon(rad) + centre
-    inside = {tuple(c) for c in cells.tolist()}
-    comp = {tuple(c) for c in box.tolist()} - inside
+    comp = {tuple(c) for c in box.tolist()} - {tuple(c) for c in cells.tolist()}
     ring = [tuple(c) for c in (box[hx.hex_distance(box - centre) == rad]).tolist()]
-    seen, queue = set(ring), deque(ring)
-    while queue:
-        q, r = queue.popleft()
-        for dq, dr in hx.NEIGHBOURS.tolist():
-            n = (q + dq, r + dr)
-            if n in comp and n not in seen:
-                seen.add(n)
-                queue.append(n)
-    return len(seen) == len(comp)
+    return len(_reachable(comp, ring)) == len(comp)
 
 
 def check_tiling(cells: np.ndarray, owner: np.ndarray, tiles: np.ndarray) -> list[str]:
