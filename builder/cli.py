@@ -1,4 +1,4 @@
-"""``trihex build``: offline construction of the tables."""
+"""``trihex build``: offline construction of the tables (tiling, offset LUTs)."""
 from __future__ import annotations
 
 import argparse
@@ -14,19 +14,39 @@ class _Parser(argparse.ArgumentParser):
 
 
 def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
-    p = _Parser(prog=prog, description="Build the trihex tiling table: triple-edge modifiers, "
-                "bi-periodic irregular hextiles, 407 balanced trihex rules (and 11 regular ones), "
-                "void-and-cluster ranks and exact limit centroids. Deterministic for a seed.")
-    p.add_argument("--out", default="tables/tiling.npz", help="output table (default tables/tiling.npz)")
-    p.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
-    p.add_argument("--solutions", type=int, default=16,
+    p = _Parser(prog=prog, description="Offline builder of the trihex tables. Deterministic for a "
+                "seed (same seed, same bytes).")
+    sub = p.add_subparsers(dest="what", metavar="{tiling,lut}", parser_class=_Parser, required=True)
+    t = sub.add_parser("tiling", help="the tiling table (modifiers, hextiles, rules, ranks)",
+                       description="Build the tiling table: triple-edge modifiers, bi-periodic "
+                       "irregular hextiles, 407 balanced trihex rules (and 11 regular ones), "
+                       "void-and-cluster ranks and exact limit centroids (~95 s on 2 cores).")
+    t.add_argument("--out", default="tables/tiling.npz", help="default tables/tiling.npz")
+    t.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
+    t.add_argument("--solutions", type=int, default=16,
                    help="valid partitions generated per rule before balancing (default 16)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
-    p.add_argument("--rank-roots", type=int, default=2,
-                   help="root tiles of the level-3 ranking patch (default 2)")
-    p.add_argument("--rank-level", type=int, default=3,
+    t.add_argument("--rank-roots", type=int, default=2,
+                   help="root tiles of the ranking patch (default 2)")
+    t.add_argument("--rank-level", type=int, default=3,
                    help="subdivision level of the ranking patch (default 3)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    lut = sub.add_parser("lut", help="an offset lookup table for a target spectrum",
+                         description="Build an offset LUT: Lloyd relaxation (exact Voronoi "
+                         "centroids) of the rank-<=r children on large patches, displacements "
+                         "averaged per (parent type, slot, r).")
+    lut.add_argument("--out", default="tables/blue.npz", help="default tables/blue.npz")
+    lut.add_argument("--target", default="blue", choices=["blue"], help="target spectrum (default blue)")
+    lut.add_argument("--states", default="type", choices=["type"],
+                     help="what the offsets are keyed by (default type)")
+    lut.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
+    lut.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
+    lut.add_argument("--patches", type=int, default=3, help="patches per rank column (default 3)")
+    lut.add_argument("--iterations", type=int, default=15, help="Lloyd iterations (default 15)")
+    lut.add_argument("--min-core", type=int, default=1500,
+                     help="fewest core parents per patch (default 1500)")
+    lut.add_argument("--dtype", default="float16", choices=["float16", "float32"])
+    for q in (t, lut):
+        q.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
+        q.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
 
@@ -38,13 +58,30 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
         print(f"{prog}: error: cannot write {out}: directory {parent} is missing or not writable",
               file=sys.stderr)
         return 2
-    if args.solutions < 1 or (args.workers is not None and args.workers < 1) or args.rank_roots < 1 or args.rank_level < 1:
-        print(f"{prog}: error: --solutions, --workers, --rank-roots and --rank-level must be >= 1", file=sys.stderr)
+    ints = {k: v for k, v in vars(args).items()
+            if k in ("solutions", "rank_roots", "rank_level", "patches", "iterations", "min_core",
+                     "workers") and v is not None}
+    bad = [k for k, v in ints.items() if v < 1]
+    if bad:
+        print(f"{prog}: error: --{bad[0].replace('_', '-')} must be >= 1", file=sys.stderr)
         return 2
-    from trihex_builder.build import build_tiling
-    report = build_tiling(out, seed=args.seed, n_solutions=args.solutions, workers=args.workers,
-                          rank_roots=args.rank_roots, rank_level=args.rank_level, progress=not args.quiet)
-    report.pop("modifier_assignment", None)
+    workers = args.workers or min(2, os.cpu_count() or 1)
+    if args.what == "tiling":
+        from trihex_builder.build import build_tiling
+        report = build_tiling(out, seed=args.seed, n_solutions=args.solutions, workers=workers,
+                              rank_roots=args.rank_roots, rank_level=args.rank_level,
+                              progress=not args.quiet)
+        report.pop("modifier_assignment", None)
+    else:
+        from trihex.tablefile import TableError
+        from trihex_builder.lut import build_lut
+        try:
+            report = build_lut(out, tiling=args.tiling, seed=args.seed, patches=args.patches,
+                               iterations=args.iterations, min_core=args.min_core, workers=workers,
+                               dtype=args.dtype, progress=not args.quiet)
+        except TableError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
     print(json.dumps(report, indent=1))
     print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KiB)")
     return 0

@@ -128,6 +128,16 @@ def cmd_spectrum(args) -> None:
           f"at nu = {peak[1]:.3f}; wrote {out}" + (f" and {csv_out}" if csv_out else ""))
 
 
+def cmd_sample(args) -> None:
+    from trihex.sampling import sample
+    out = _check_output(args.out)
+    if args.density:
+        raise CLIError("adaptive sampling (--density) is not available yet")
+    pts = sample(args.n, seed=args.seed, table=args.table)
+    save_npy(out, pts)
+    print(f"wrote {len(pts)} points to {out}")
+
+
 def cmd_fig2(args) -> None:
     from trihex.fig2 import figure2
     out = Path(args.out)
@@ -175,6 +185,17 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--nu-max", type=float, default=3.0, help="largest nu computed (default 3)")
     s.add_argument("--title", default=None)
     s.set_defaults(func=cmd_spectrum)
+
+    sm = sub.add_parser("sample", help="a trihex point set in [0,1)^2",
+                        description="Write exactly N float64 points in [0,1)^2 (uniform) from the "
+                        "tiling and an offset table, for a random rigid placement drawn from the seed.")
+    sm.add_argument("-n", type=_positive_int, required=True, help="number of points")
+    sm.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
+    sm.add_argument("--table", default=None,
+                    help="offset table name or .npz path (default blue; 'raw' = tile centroids)")
+    sm.add_argument("--density", default=None, help="density image or .npy (adaptive; to come)")
+    sm.add_argument("--out", required=True, help="output .npy file")
+    sm.set_defaults(func=cmd_sample)
 
     f = sub.add_parser("fig2", help="reproduce the paper's Fig. 2 (tilings and centroid spectra)",
                        description="Tiling pictures, centroid spectra and largest peaks of the four "

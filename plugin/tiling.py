@@ -139,17 +139,21 @@ def tile_spacing(n: int, cells_per_tile: int) -> float:
 
 
 def place(rules: RuleSet, spacing: float, rng: np.random.Generator,
-          rotation: float | None = None) -> Placement:
+          rotation: float | None = None, need: float = np.sqrt(0.5) * 1.02,
+          level: int | None = None) -> Placement:
     """Random rigid placement of a root tile that covers the unit square.
 
-    The final level L is the smallest whose root's safe disc (radius root_radius, root
-    units) covers the square's circumscribed circle; the remaining slack is used for a
-    random translation. ``rotation`` in radians (None: uniform random).
+    The final level L (cell spacing ``spacing``) is given or else the smallest whose
+    root's safe disc (radius root_radius, root units) covers the square's circumscribed
+    circle; the remaining slack is used for a random translation. ``rotation`` in radians
+    (None: uniform random).
     """
-    need = np.sqrt(0.5) * 1.02
-    level = 0
-    while rules.root_radius * 37.0 ** (level / 2) * spacing < need:
-        level += 1
+    if level is None:
+        level = 0
+        while rules.root_radius * 37.0 ** (level / 2) * spacing < need:
+            level += 1
+    if rules.root_radius * 37.0 ** (level / 2) * spacing < need:
+        raise ValueError("the root tile does not cover the unit square")
     root = int(rng.choice(rules.root_types))
     phi = rng.uniform(0.0, 2.0 * np.pi) if rotation is None else rotation
     scale = spacing * np.exp(1j * phi)
@@ -165,20 +169,55 @@ def _in_window(u: np.ndarray, margin: float | np.ndarray) -> np.ndarray:
             (u.imag > -margin) & (u.imag < 1 + margin))
 
 
-def tiles_in_window(rules: RuleSet, placement: Placement, level: int | None = None
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """All tiles of ``level`` (default: the placement's) whose region may meet the square."""
+@dataclass
+class Descent:
+    """Tiles of the final level near the window, with what samplers need about them."""
+    anchors: np.ndarray      # (M, 2) int64 level-L anchors
+    types: np.ndarray        # (M,) tile types
+    states: np.ndarray       # (M,) parent structural states (or parent types without states)
+    slot: np.ndarray         # (M,) rank of the tile in its parent's rule
+    parent_slot: np.ndarray  # (M,) rank of the parent in the grandparent's rule
+    grand_slot: np.ndarray   # (M,) rank of the grandparent
+
+
+def descend(rules: RuleSet, placement: Placement, level: int | None = None,
+            trans: np.ndarray | None = None, root_state: int | None = None,
+            last_keep: int = hx.LAMBDA) -> Descent:
+    """Subdivide from the placement's root down to ``level``, culling tiles that cannot
+    reach the unit square; only the first ``last_keep`` ranks of the last subdivision.
+
+    With a state transition table ``trans`` (R, 37), structural states propagate top-down
+    (child state = trans[parent state, slot]) and ``Descent.states`` holds each final
+    tile's *parent* state; otherwise it holds the parent type.
+    """
     level = placement.level if level is None else level
     anchors = rules.root_anchor(placement.root_type)
     types = np.array([placement.root_type], dtype=np.int64)
+    states = np.array([placement.root_type if root_state is None else root_state], dtype=np.int64)
+    zero = np.zeros(1, dtype=np.int64)
+    slot, pslot, gslot, parent_state = zero, zero, zero, states
     step = abs(placement.scale)
     for lev in range(1, level + 1):
-        anchors, types = rules.subdivide(anchors, types)
+        keep = last_keep if lev == level else hx.LAMBDA
+        parent_state = np.repeat(states, keep)
+        gslot, pslot = np.repeat(pslot, keep), np.repeat(slot, keep)
+        anchors, types = rules.subdivide(anchors, types, keep)
+        slot = np.tile(np.arange(keep), len(states))
+        states = (trans[parent_state, slot] if trans is not None else types)
         u = placement.to_unit(rules.centroids(anchors, types), lev)
         reach = TILE_REACH * step * 37.0 ** ((placement.level - lev) / 2)
-        keep = _in_window(u, reach)
-        anchors, types = anchors[keep], types[keep]
-    return anchors, types
+        k = _in_window(u, reach)
+        anchors, types, states, slot = anchors[k], types[k], states[k], slot[k]
+        pslot, gslot, parent_state = pslot[k], gslot[k], parent_state[k]
+    return Descent(anchors=anchors, types=types, states=parent_state, slot=slot,
+                   parent_slot=pslot, grand_slot=gslot)
+
+
+def tiles_in_window(rules: RuleSet, placement: Placement, level: int | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """All tiles of ``level`` (default: the placement's) whose region may meet the square."""
+    d = descend(rules, placement, level)
+    return d.anchors, d.types
 
 
 def _cells_in_window(placement: Placement, reach: float) -> np.ndarray:

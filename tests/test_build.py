@@ -12,7 +12,7 @@ def test01_quick_build_is_deterministic_and_usable(tmp_path):
     for i in range(2):
         out = tmp_path / f"t{i}.npz"
         res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "--out", str(out),
-                              "--seed", "4", "--solutions", "2", "--rank-level", "2",
+                              "tiling", "--seed", "4", "--solutions", "2", "--rank-level", "2",
                               "--rank-roots", "1", "--quiet"], capture_output=True, text=True)
         assert res.returncode == 0, res.stderr
         outs.append(out.read_bytes())
@@ -23,6 +23,6 @@ def test01_quick_build_is_deterministic_and_usable(tmp_path):
 
 
 def test02_build_rejects_bad_output(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "--out",
+    res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "tiling", "--out",
                           str(tmp_path / "missing" / "t.npz")], capture_output=True, text=True)
     assert res.returncode == 2 and "Traceback" not in res.stderr

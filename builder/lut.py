@@ -1,0 +1,103 @@
+"""Offset lookup table for the blue-noise target (paper Sec. 4.1-4.2), keyed by tile type.
+
+For every rank column r, large level-3 patches are built from random roots; the centroids
+of the children with rank <= r are relaxed by Lloyd's method (exact Voronoi centroids,
+a fixed outer band), and each core child's displacement is averaged per
+(parent type, slot, r). Offsets are stored in child-level lattice units.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from trihex import hexlattice as hx
+from trihex.lut import COLUMNS
+from trihex.tablefile import save_table
+from trihex.tiling import load_tiling, resolve_table
+from trihex_builder import __version__
+from trihex_builder.lloyd import lloyd
+
+MAX_PATCHES = 8
+PARENT_SPACING = float(np.sqrt(3 * hx.LAMBDA * hx.CELL_AREA))   # child units
+
+
+def _patch(rules, root: int, level: int):
+    a, t = rules.root_anchor(root), np.array([root])
+    for _ in range(level):
+        a, t = rules.subdivide(a, t)
+    c0 = (hx.to_complex(rules.root_anchor(root)[0]) + rules.centroid[root]) * hx.ALPHA_C ** level
+    dist = np.abs(rules.centroids(a, t) - c0) * abs(hx.ALPHA_C)     # in child units
+    order = np.argsort(dist, kind="stable")
+    return a[order], t[order], dist[order]
+
+
+def _column_job(args):
+    """Sum and count of Lloyd displacements per (type, slot) for rank column r."""
+    tiling_path, r, roots, patches, level, core, min_core, iterations = args
+    rules = load_tiling(tiling_path).irregular
+    n_types = rules.n_types
+    total = np.zeros((n_types, hx.LAMBDA), np.complex128)
+    count = np.zeros((n_types, hx.LAMBDA), np.int64)
+    k = r + 1
+    band = max(4 * PARENT_SPACING, 10 * PARENT_SPACING / np.sqrt(k))
+    # The whole patch must lie in the root's safe disc (child units), or free points border void.
+    safe = rules.root_radius * 37.0 ** ((level + 1) / 2) - band - 3 * PARENT_SPACING
+    n_fit = int(np.pi * safe ** 2 / PARENT_SPACING ** 2)
+    n_core = min(max(min_core, core // k), n_fit)
+    n_roots = min(len(roots), max(patches, int(np.ceil(core // k / n_core))))
+    for root in roots[:n_roots]:
+        a, t, dist = _patch(rules, int(root), level)
+        r_core = dist[n_core - 1]
+        sel = dist <= r_core + band + 3 * PARENT_SPACING
+        a, t, dist = a[sel], t[sel], dist[sel]
+        z0 = (hx.to_complex(hx.mul_alpha(a))[:, None] + hx.to_complex(rules.child_offset[t, :k])
+              + rules.centroid[rules.child_type[t, :k]])
+        fixed = np.repeat(dist > r_core + band, k)
+        z = lloyd(z0.ravel(), fixed, iterations).reshape(z0.shape)
+        core_m = dist <= r_core
+        disp = (z - z0)[core_m]
+        np.add.at(total, (np.repeat(t[core_m], k), np.tile(np.arange(k), core_m.sum())), disp.ravel())
+        np.add.at(count, (np.repeat(t[core_m], k), np.tile(np.arange(k), core_m.sum())), 1)
+    return r, total, count
+
+
+def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, patches: int = 3,
+              level: int = 3, core: int = 24000, min_core: int = 1500, iterations: int = 15,
+              workers: int = 2, dtype: str = "float16", progress: bool = True) -> dict:
+    """Build the type-keyed blue-noise LUT; returns the build report."""
+    t0 = time.perf_counter()
+    tiling_path = str(resolve_table(tiling))
+    til = load_tiling(tiling_path)
+    rules = til.irregular
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 4242]))
+    jobs = [(tiling_path, r, rng.choice(rules.root_types, size=MAX_PATCHES, replace=False), patches,
+             level, core, min_core, iterations) for r in range(COLUMNS)]
+    offsets = np.zeros((rules.n_types, hx.LAMBDA, COLUMNS), np.complex128)
+    covered = np.zeros((rules.n_types, hx.LAMBDA, COLUMNS), np.int64)
+    with mp.get_context("fork").Pool(workers) as pool:
+        for r, total, count in tqdm(pool.imap_unordered(_column_job, jobs[::-1]), total=COLUMNS,
+                                    desc="lut columns", disable=not progress, leave=False):
+            with np.errstate(invalid="ignore"):
+                offsets[:, :, r] = np.where(count > 0, total / np.maximum(count, 1), 0)
+            covered[:, :, r] = count
+    used = np.arange(hx.LAMBDA)[None, :, None] <= np.arange(COLUMNS)[None, None, :]
+    missing = int(((covered == 0) & used).sum())
+    arr = np.stack([offsets.real, offsets.imag], axis=-1).astype(dtype)
+    err16 = float(np.abs(arr[..., 0].astype(np.float64) + 1j * arr[..., 1] - offsets)[
+        np.broadcast_to(used, offsets.shape)].max())
+    report = {"keying": "type", "entries": int(used.sum() * rules.n_types),
+              "uncovered_entries": missing, "median_occurrences": float(np.median(covered[np.broadcast_to(used, covered.shape)])),
+              "mean_offset": float(np.abs(offsets)[np.broadcast_to(used, offsets.shape)].mean()),
+              f"max_{dtype}_error": err16, "seconds": round(time.perf_counter() - t0, 1)}
+    meta = {"kind": "lut", "target": "blue", "optimizer": "lloyd", "keying": "type",
+            "parameters": {"patches": patches, "level": level, "core": core, "min_core": min_core,
+                           "iterations": iterations, "dtype": dtype},
+            "seed": seed, "builder_version": __version__, "tiling_checksum": til.meta["checksum"],
+            "fallback": "uncovered entries are zero offsets (the child centroid)",
+            "report": {k: v for k, v in report.items() if k != "seconds"}}
+    save_table(out, {"offsets": arr, "key_of_state": np.arange(rules.n_types, dtype=np.int32)}, meta)
+    return report

@@ -1,0 +1,75 @@
+"""Offset lookup tables D[r, id] (paper Sec. 4.1): offsets from child centroids.
+
+A LUT table (kind "lut") holds ``offsets`` (K, 37, 36, 2): for prototype row k, child slot
+i and rank column r (the parent keeps children 0..r), a Cartesian displacement in
+child-level lattice units from the child's limit centroid (entries with i > r unused).
+``key_of_state`` maps each key the runtime propagates to its row: tile types for a
+type-keyed table, structural states (with ``state_trans``) for state-keyed ones.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from trihex.tablefile import TableError, load_table
+from trihex.tiling import Tiling, load_tiling, resolve_table
+
+COLUMNS = 36
+
+
+@dataclass(frozen=True)
+class Lut:
+    """Offsets and (optionally) the structural-state automaton they are keyed by."""
+    offsets: np.ndarray                 # (K, 37, 36) complex128
+    key_of_state: np.ndarray            # (R,) row of each propagated key
+    state_trans: np.ndarray | None      # (R, 37) or None (keys are tile types)
+    root_state: np.ndarray | None       # (n_root_types,) state of each root type
+    tiling: Tiling
+    meta: dict
+
+    def lookup(self, parent_key: np.ndarray, slot: np.ndarray, column: np.ndarray) -> np.ndarray:
+        """Complex offsets (child-level units) for children of parents with these keys."""
+        return self.offsets[self.key_of_state[parent_key], slot, column]
+
+
+def raw_lut(tiling: Tiling) -> Lut:
+    """A LUT of zero offsets: samples at the tile centroids."""
+    n_types = tiling.irregular.n_types
+    return Lut(offsets=np.zeros((1, 37, COLUMNS), np.complex128),
+               key_of_state=np.zeros(n_types, np.int64), state_trans=None, root_state=None,
+               tiling=tiling, meta={"target": "centroids", "keying": "none"})
+
+
+@lru_cache(maxsize=8)
+def _load(path: str, mtime: float) -> Lut:
+    arrays, meta = load_table(path, kind="lut")
+    tiling = load_tiling(meta.get("tiling_table", None) and resolve_table(meta["tiling_table"]))
+    if meta.get("tiling_checksum") != tiling.meta.get("checksum"):
+        raise TableError(f"table file {path} was built for another tiling table "
+                         f"(checksum {str(meta.get('tiling_checksum'))[:12]}); rebuild it with "
+                         "'trihex build --lut'")
+    try:
+        off = arrays["offsets"].astype(np.float64)
+        offsets = off[..., 0] + 1j * off[..., 1]
+        trans = arrays.get("state_trans")
+        return Lut(offsets=offsets, key_of_state=arrays["key_of_state"].astype(np.int64),
+                   state_trans=None if trans is None else trans.astype(np.int64),
+                   root_state=None if trans is None else arrays["root_state"].astype(np.int64),
+                   tiling=tiling, meta=meta)
+    except KeyError as exc:
+        raise TableError(f"table file {path} lacks the array {exc}; rebuild it") from None
+
+
+def load_lut(table: str | os.PathLike | None = None) -> Lut:
+    """Load (and cache) a LUT table by name ('blue') or path; 'raw' gives centroids."""
+    if table == "raw":
+        return raw_lut(load_tiling())
+    path = resolve_table(table if table is not None else "blue")
+    try:
+        mtime = path.stat().st_mtime
+    except OSError:
+        mtime = -1.0
+    return _load(str(path), mtime)

@@ -1,0 +1,26 @@
+"""Public sampling API: ``trihex.sample``."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from trihex.lut import Lut, load_lut
+from trihex.uniform import sample_uniform
+
+
+def sample(n: int, seed: int | None = 0, table: str | os.PathLike | Lut | None = None,
+           density=None) -> np.ndarray:
+    """Trihex point set in [0,1)^2, float64 (n, 2).
+
+    Parameter ``n`` (int >= 1): number of points (exact for uniform sampling).
+    Parameter ``seed``: random rigid placement of the tiling.
+    Parameter ``table``: LUT name or path (default 'blue'; 'raw' = tile centroids).
+    Parameter ``density``: None for uniform sampling.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    lut = table if isinstance(table, Lut) else load_lut(table)
+    if density is not None:
+        raise ValueError("adaptive sampling (density=...) is not available yet")
+    return sample_uniform(int(n), lut, seed)

@@ -1,0 +1,53 @@
+"""Uniform sampling: exact counts, range, determinism, blue-noise quality at test scale."""
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from trihex import spectrum as sp
+from trihex.lut import load_lut
+from trihex.sampling import sample
+from trihex.uniform import sample_uniform
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 36, 37, 100, 999, 4096, 12345])
+def test01_exact_count_in_unit_square(n):
+    for table in ("raw", None):
+        p = sample(n, seed=n, table=table)
+        assert p.shape == (n, 2) and p.dtype == np.float64
+        assert ((p >= 0) & (p < 1)).all()
+
+
+def test02_deterministic_and_seeded():
+    a, b, c = sample(3000, seed=5), sample(3000, seed=5), sample(3000, seed=6)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test03_reference_count_control_also_exact():
+    lut = load_lut()
+    for n in (100, 4096, 20000):      # c follows n as in the reference (no scale freedom)
+        p = sample_uniform(n, lut, seed=1, c=None)
+        assert len(p) == n
+
+
+def test04_lut_improves_on_centroids():
+    raw = [sample(1024, seed=s, table="raw") for s in range(4)]
+    blue = [sample(1024, seed=s) for s in range(4)]
+    b_raw = sp.band_power(sp.periodogram(raw, nu_max=0.6))
+    b_blue = sp.band_power(sp.periodogram(blue, nu_max=0.6))
+    assert b_blue < 0.8 * b_raw
+    assert b_blue < 0.06
+
+
+def test05_no_duplicates_and_well_spread():
+    p = sample(4096, seed=2)
+    d, _ = cKDTree(p).query(p, k=2)
+    d_hex = np.sqrt(2 / (np.sqrt(3) * len(p)))
+    assert d[:, 1].min() > 0.1 * d_hex
+    assert d[:, 1].mean() > 0.8 * d_hex
+
+
+def test06_bad_n():
+    for n in (0, -1, 2.5, True):
+        with pytest.raises(ValueError):
+            sample(n)
