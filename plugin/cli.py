@@ -131,9 +131,7 @@ def cmd_spectrum(args) -> None:
 def cmd_sample(args) -> None:
     from trihex.sampling import sample
     out = _check_output(args.out)
-    if args.density:
-        raise CLIError("adaptive sampling (--density) is not available yet")
-    pts = sample(args.n, seed=args.seed, table=args.table)
+    pts = sample(args.n, seed=args.seed, table=args.table, density=args.density)
     save_npy(out, pts)
     print(f"wrote {len(pts)} points to {out}")
 
@@ -187,13 +185,16 @@ def make_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_spectrum)
 
     sm = sub.add_parser("sample", help="a trihex point set in [0,1)^2",
-                        description="Write exactly N float64 points in [0,1)^2 (uniform) from the "
-                        "tiling and an offset table, for a random rigid placement drawn from the seed.")
+                        description="Write float64 points in [0,1)^2 from the tiling and an offset table, "
+                        "for a random rigid placement drawn from the seed: exactly N (uniform), or "
+                        "N in expectation following --density (adaptive).")
     sm.add_argument("-n", type=_positive_int, required=True, help="number of points")
     sm.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
     sm.add_argument("--table", default=None,
                     help="offset table name or .npz path (default blue; 'raw' = tile centroids)")
-    sm.add_argument("--density", default=None, help="density image or .npy (adaptive; to come)")
+    sm.add_argument("--density", default=None,
+                    help="density image (EXR, PNG luminance, or .npy): adaptive sampling with "
+                    "expected count N; pixel column = floor(x W), row = floor(y H)")
     sm.add_argument("--out", required=True, help="output .npy file")
     sm.set_defaults(func=cmd_sample)
 

@@ -5,6 +5,8 @@ import os
 
 import numpy as np
 
+from trihex.adaptive import sample_adaptive
+from trihex.density import as_density
 from trihex.lut import Lut, load_lut
 from trihex.uniform import sample_uniform
 
@@ -16,11 +18,13 @@ def sample(n: int, seed: int | None = 0, table: str | os.PathLike | Lut | None =
     Parameter ``n`` (int >= 1): number of points (exact for uniform sampling).
     Parameter ``seed``: random rigid placement of the tiling.
     Parameter ``table``: LUT name or path (default 'blue'; 'raw' = tile centroids).
-    Parameter ``density``: None for uniform sampling.
+    Parameter ``density``: None for uniform sampling; else a callable on (M, 2) arrays,
+    an (H, W) array or an image path (EXR, PNG, .npy luminance): adaptive sampling with
+    expected count n (the count itself varies).
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
     lut = table if isinstance(table, Lut) else load_lut(table)
     if density is not None:
-        raise ValueError("adaptive sampling (density=...) is not available yet")
+        return sample_adaptive(int(n), as_density(density), lut, seed)
     return sample_uniform(int(n), lut, seed)

@@ -82,3 +82,25 @@ def test07_help_texts():
     for cmd in ([], ["centroids"], ["spectrum"], ["fig2"], ["build"]):
         res = run(*cmd, "--help")
         assert res.returncode == 0 and "usage" in res.stdout.lower(), cmd
+
+
+def test08_sample_uniform_and_adaptive(tmp_path):
+    out = tmp_path / "s.npy"
+    res = run("sample", "-n", "777", "--seed", "3", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert np.load(out).shape == (777, 2)
+    np.save(tmp_path / "d.npy", np.outer(np.ones(8), np.arange(16.0)))
+    res = run("sample", "-n", "2000", "--density", str(tmp_path / "d.npy"), "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    p = np.load(out)
+    assert abs(len(p) - 2000) < 100 and p[:, 0].mean() > 0.6
+
+
+def test09_sample_bad_density(tmp_path):
+    np.save(tmp_path / "neg.npy", -np.ones((4, 4)))
+    out = tmp_path / "s.npy"
+    res = run("sample", "-n", "100", "--density", str(tmp_path / "neg.npy"), "--out", str(out))
+    _one_line_error(res)
+    assert "16 negative" in res.stderr or "negative 16" in res.stderr
+    assert not out.exists()
+    _one_line_error(run("sample", "-n", "100", "--table", str(tmp_path / "no.npz"), "--out", str(out)))
