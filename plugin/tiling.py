@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +52,11 @@ class RuleSet:
     @property
     def n_types(self) -> int:
         return len(self.child_type)
+
+    @cached_property
+    def child_position(self) -> np.ndarray:
+        """(T, 37) complex: child anchor offset + child limit centroid, per parent type."""
+        return hx.to_complex(self.child_offset) + self.centroid[self.child_type]
 
     def subdivide(self, anchors: np.ndarray, types: np.ndarray, keep: int = hx.LAMBDA
                   ) -> tuple[np.ndarray, np.ndarray]:
@@ -171,46 +176,37 @@ def _in_window(u: np.ndarray, margin: float | np.ndarray) -> np.ndarray:
 
 @dataclass
 class Descent:
-    """Tiles of the final level near the window, with what samplers need about them."""
-    anchors: np.ndarray      # (M, 2) int64 level-L anchors
+    """Tiles of one level near the window, with what samplers need about them."""
+    anchors: np.ndarray      # (M, 2) int64 anchors
     types: np.ndarray        # (M,) tile types
-    states: np.ndarray       # (M,) parent structural states (or parent types without states)
+    states: np.ndarray       # (M,) structural states (tile types when no automaton is given)
     slot: np.ndarray         # (M,) rank of the tile in its parent's rule
     parent_slot: np.ndarray  # (M,) rank of the parent in the grandparent's rule
-    grand_slot: np.ndarray   # (M,) rank of the grandparent
 
 
 def descend(rules: RuleSet, placement: Placement, level: int | None = None,
-            trans: np.ndarray | None = None, root_state: int | None = None,
-            last_keep: int = hx.LAMBDA) -> Descent:
+            trans: np.ndarray | None = None, root_state: int | None = None) -> Descent:
     """Subdivide from the placement's root down to ``level``, culling tiles that cannot
-    reach the unit square; only the first ``last_keep`` ranks of the last subdivision.
-
-    With a state transition table ``trans`` (R, 37), structural states propagate top-down
-    (child state = trans[parent state, slot]) and ``Descent.states`` holds each final
-    tile's *parent* state; otherwise it holds the parent type.
+    reach the unit square. With a state transition table ``trans`` (R, 37), structural
+    states propagate top-down: child state = trans[parent state, slot].
     """
     level = placement.level if level is None else level
     anchors = rules.root_anchor(placement.root_type)
     types = np.array([placement.root_type], dtype=np.int64)
     states = np.array([placement.root_type if root_state is None else root_state], dtype=np.int64)
-    zero = np.zeros(1, dtype=np.int64)
-    slot, pslot, gslot, parent_state = zero, zero, zero, states
+    slot = pslot = np.zeros(1, dtype=np.int64)
     step = abs(placement.scale)
     for lev in range(1, level + 1):
-        keep = last_keep if lev == level else hx.LAMBDA
-        parent_state = np.repeat(states, keep)
-        gslot, pslot = np.repeat(pslot, keep), np.repeat(slot, keep)
-        anchors, types = rules.subdivide(anchors, types, keep)
-        slot = np.tile(np.arange(keep), len(states))
-        states = (trans[parent_state, slot] if trans is not None else types)
+        pslot = np.repeat(slot, hx.LAMBDA)
+        slot = np.tile(np.arange(hx.LAMBDA), len(types))
+        parent_states = np.repeat(states, hx.LAMBDA)
+        anchors, types = rules.subdivide(anchors, types)
+        states = trans[parent_states, slot] if trans is not None else types
         u = placement.to_unit(rules.centroids(anchors, types), lev)
         reach = TILE_REACH * step * 37.0 ** ((placement.level - lev) / 2)
         k = _in_window(u, reach)
-        anchors, types, states, slot = anchors[k], types[k], states[k], slot[k]
-        pslot, gslot, parent_state = pslot[k], gslot[k], parent_state[k]
-    return Descent(anchors=anchors, types=types, states=parent_state, slot=slot,
-                   parent_slot=pslot, grand_slot=gslot)
+        anchors, types, states, slot, pslot = anchors[k], types[k], states[k], slot[k], pslot[k]
+    return Descent(anchors=anchors, types=types, states=states, slot=slot, parent_slot=pslot)
 
 
 def tiles_in_window(rules: RuleSet, placement: Placement, level: int | None = None

@@ -17,7 +17,7 @@ import numpy as np
 
 from trihex import hexlattice as hx
 from trihex.lut import COLUMNS, Lut
-from trihex.tiling import TILE_REACH, Placement, descend, place
+from trihex.tiling import Placement, descend, place
 
 #: Radius (unit-square units) the root's safe disc must reach: the square's circumradius.
 _NEED = np.sqrt(0.5) * 1.02
@@ -66,22 +66,42 @@ def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | Non
         target *= 1.1 + 2.0 / n      # rare (tiny n): a denser placement, then truncation
     else:
         raise RuntimeError(f"could not place {n} points")
-    sel = np.argpartition(keys, n - 1)[:n] if len(pts) > n else np.arange(n)
-    sel.sort()
-    return pts[sel]
+    return pts[_smallest(keys, n)]
+
+
+def _smallest(keys: np.ndarray, n: int) -> np.ndarray:
+    """Boolean mask of the n smallest keys, ties broken by position (order preserved)."""
+    if len(keys) == n:
+        return np.ones(n, dtype=bool)
+    kth = np.partition(keys, n - 1)[n - 1]
+    mask = keys < kth
+    ties = np.flatnonzero(keys == kth)[: n - int(mask.sum())]
+    mask[ties] = True
+    return mask
 
 
 def _candidates(rules, lut: Lut, pl: Placement, level: int, c: float, c_hi: float,
                 root_state: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """Points (inside the square) of children with dither key < c_hi, and their keys."""
-    d = descend(rules, pl, level, trans=lut.state_trans, root_state=root_state,
-                last_keep=int(np.ceil(c_hi)))
-    frac = d.parent_slot / _LAM + d.grand_slot / _LAM ** 2
-    key = d.slot + frac
-    k = key < c_hi
-    column = np.clip(np.floor(c - frac[k]), 0, COLUMNS - 1).astype(np.int64)
-    z = rules.centroids(d.anchors[k], d.types[k]) + lut.lookup(d.states[k], d.slot[k], column)
-    u = pl.to_unit(z)
-    inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
-    pts = np.stack([u.real[inside], u.imag[inside]], axis=-1)
-    return pts, key[k][inside]
+    """Points (inside the square) of children with dither key < c_hi, and their keys.
+
+    The last subdivision is done in one broadcast per parent: child position =
+    alpha * parent anchor + (child offset + child centroid) + LUT offset, all complex.
+    """
+    d = descend(rules, pl, level - 1, trans=lut.state_trans, root_state=root_state)
+    keep = int(np.ceil(c_hi))
+    frac = d.slot / _LAM + d.parent_slot / _LAM ** 2                       # (P,)
+    column = np.clip(np.floor(c - frac), 0, COLUMNS - 1).astype(np.int64)
+    a = pl.scale                                                           # level-L map
+    base = a * hx.to_complex(hx.mul_alpha(d.anchors)) + pl.shift           # (P,)
+    z = rules.child_position[d.types, :keep]                               # (P, keep)
+    z += lut.offsets[lut.key_of_state[d.states], :keep, column]
+    z *= a
+    z += base[:, None]
+    x, y = z.real, z.imag
+    ok = (x >= 0) & (x < 1) & (y >= 0) & (y < 1)
+    if keep - 1 + 1.0 > c_hi:                                             # last slot partly kept
+        ok[:, keep - 1] &= (keep - 1 + frac) < c_hi
+    idx = np.flatnonzero(ok)
+    key = idx % keep + frac[idx // keep]
+    pts = z.ravel()[idx].view(np.float64).reshape(-1, 2)                  # (re, im) pairs
+    return pts, key
