@@ -10,7 +10,7 @@ LLVM_CANDIDATES := /usr/lib/x86_64-linux-gnu/libLLVM.so.19.1 /usr/lib/aarch64-li
 FIND_LLVM = $$(for f in $${DRJIT_LIBLLVM_PATH:-} $(LLVM_CANDIDATES); do [ -f "$$f" ] && { echo "$$f"; break; }; done)
 WITH_LLVM = DRJIT_LIBLLVM_PATH="$(FIND_LLVM)"
 
-.PHONY: all setup llvm test demo fig2 clean
+.PHONY: all setup llvm test demo bench clean
 
 all: test
 
@@ -43,6 +43,10 @@ test: setup
 
 demo: setup
 	$(WITH_LLVM) $(BIN)/trihex fig2 --out results/fig2
+
+bench: setup
+	$(WITH_LLVM) $(BIN)/trihex bench --density ../shared/envmaps/sunset.exr 2>/dev/null || \
+	  $(WITH_LLVM) $(BIN)/trihex bench
 
 clean:
 	rm -rf results .pytest_cache

@@ -2,8 +2,8 @@
 
 Level by level from the root, each active tile T looks at its 37 children: rho_i is the
 density averaged over child i's footprint (a box of the child's area at its centroid;
-images answer from a summed-area table), and an upper bound of the density over a box
-1.5x wider (images: a max pyramid) decides refinement. With A_T its area, T becomes a
+images answer from a mean pyramid), and an upper bound of the density over that box
+(images: a max pyramid) decides refinement. With A_T its area, T becomes a
 final parent once that bound times A_T is <= 36 (fewer than 36 of its 37 children would
 be kept at the densest child), or at the depth guard. Child i of a final parent is kept when its dither key
 rank_i + slot_T/37 + parentslot_T/37^2 (uniform in [0, 37)) is below c_i = rho_i * A_T:
@@ -52,8 +52,9 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                        np.clip(ku.imag, 0, np.nextafter(1, 0))], axis=-1).reshape(-1, 2)
         area = area0 / _LAM ** level
         half = 0.5 * np.sqrt(area / _LAM)                                   # child footprint
-        rho = (rho_scale * density.box_mean(xy, half)).reshape(-1, _LAM) * area
-        cmax = (rho_scale * density.box_max(xy, 1.5 * half)).reshape(-1, _LAM).max(axis=1) * area
+        mean, upper = density.box_stats(xy, half)
+        rho = (rho_scale * area) * mean.reshape(-1, _LAM)
+        cmax = (rho_scale * area) * upper.reshape(-1, _LAM).max(axis=1)
         final = (cmax <= COLUMNS) | (level == max_level)
         if final.any():
             f = np.nonzero(final & (cmax > 0))[0]

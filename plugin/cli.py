@@ -136,6 +136,17 @@ def cmd_sample(args) -> None:
     print(f"wrote {len(pts)} points to {out}")
 
 
+def cmd_bench(args) -> None:
+    from trihex.bench import print_rows, run_bench
+    csv_out = _check_output(args.csv) if args.csv else None
+    sizes = tuple(10 ** k for k in range(3, args.max_exp + 1))
+    rows = run_bench(sizes, table=args.table, repeats=args.repeats, density=args.density)
+    print_rows(rows)
+    if csv_out:
+        keys = list(rows[0])
+        save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
+
+
 def cmd_fig2(args) -> None:
     from trihex.fig2 import figure2
     out = Path(args.out)
@@ -207,6 +218,19 @@ def make_parser() -> argparse.ArgumentParser:
     f.add_argument("--table", default=None)
     f.add_argument("--quiet", action="store_true", help="no progress bar")
     f.set_defaults(func=cmd_fig2)
+
+    b = sub.add_parser("bench", help="sampling speed against numpy's generator, in one run",
+                       description="Uniform sampling time for n = 1e3 .. 1e{max-exp} (best of "
+                       "--repeats) and its ratio to numpy's default_rng().random((n, 2)) measured in "
+                       "the same run; adaptive speed; peak memory of the largest uniform run "
+                       "relative to its output array.")
+    b.add_argument("--max-exp", type=int, default=7, choices=range(3, 9), metavar="{3..8}",
+                   help="largest n = 10^k (default 7)")
+    b.add_argument("--repeats", type=_positive_int, default=3)
+    b.add_argument("--table", default=None)
+    b.add_argument("--density", default=None, help="density image for the adaptive rows")
+    b.add_argument("--csv", default=None)
+    b.set_defaults(func=cmd_bench)
 
     sub.add_parser("build", help="build tables (offline builder; see 'trihex build --help')",
                    add_help=False)

@@ -69,32 +69,35 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     return img
 
 
-BoxQuery = Callable[[np.ndarray, float], np.ndarray]
+BoxQuery = Callable[[np.ndarray, float], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
 class Density:
-    """A density on [0,1)^2: point evaluation, box mean and box upper bound, and its mean.
+    """A density on [0,1)^2: point evaluation, box statistics, and its mean.
 
-    ``box_mean(xy, h)`` / ``box_max(xy, h)``: mean / an upper bound of the density over
-    the squares of half-size h centred at xy (an image answers exactly from a summed-area
-    table and a max pyramid; a callable falls back to its value at the centre).
+    ``box_stats(xy, h)`` returns (mean, upper bound) of the density over the squares of
+    half-size h centred at xy. An image answers from a mean pyramid (the level whose pixel
+    matches the box; unbiased over random placements) and a max pyramid (the 2x2 cells
+    covering the box: a true upper bound); a callable falls back to its value at the centre.
     """
     evaluate: Callable[[np.ndarray], np.ndarray]
-    box_mean: BoxQuery
-    box_max: BoxQuery
+    box_stats: BoxQuery
     mean: float
     name: str
 
 
-def _max_pyramid(img: np.ndarray) -> list[np.ndarray]:
-    levels = [img]
-    while max(levels[-1].shape) > 1:
-        a = levels[-1]
-        a = np.pad(a, ((0, a.shape[0] % 2), (0, a.shape[1] % 2)), mode="edge")
-        levels.append(np.maximum(np.maximum(a[0::2, 0::2], a[1::2, 0::2]),
-                                 np.maximum(a[0::2, 1::2], a[1::2, 1::2])))
-    return levels
+def _pyramids(img: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Mean and max pyramids (2x2 pooling, edge-padded to even sizes)."""
+    means, maxes = [img], [img]
+    while max(means[-1].shape) > 1:
+        a, b = means[-1], maxes[-1]
+        pad = ((0, a.shape[0] % 2), (0, a.shape[1] % 2))
+        a, b = np.pad(a, pad, mode="edge"), np.pad(b, pad, mode="edge")
+        means.append(0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2]))
+        maxes.append(np.maximum(np.maximum(b[0::2, 0::2], b[1::2, 0::2]),
+                                np.maximum(b[0::2, 1::2], b[1::2, 1::2])))
+    return means, maxes
 
 
 def from_image(img: np.ndarray, name: str = "image") -> Density:
@@ -102,39 +105,30 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
     img = np.asarray(img, dtype=np.float64)
     _check_values(img, name)
     h, w = img.shape
-    sat = np.zeros((h + 1, w + 1))
-    sat[1:, 1:] = img.cumsum(axis=0).cumsum(axis=1)
-    pyramid = _max_pyramid(img)
-
-    def pixel_box(xy: np.ndarray, half: float):
-        x0 = np.clip(((xy[:, 0] - half) * w).astype(np.int64), 0, w - 1)
-        x1 = np.clip(((xy[:, 0] + half) * w).astype(np.int64), 0, w - 1)
-        y0 = np.clip(((xy[:, 1] - half) * h).astype(np.int64), 0, h - 1)
-        y1 = np.clip(((xy[:, 1] + half) * h).astype(np.int64), 0, h - 1)
-        return x0, x1, y0, y1
+    means, maxes = _pyramids(img)
+    top = len(means) - 1
 
     def evaluate(xy: np.ndarray) -> np.ndarray:
         col = np.clip((xy[:, 0] * w).astype(np.int64), 0, w - 1)
         row = np.clip((xy[:, 1] * h).astype(np.int64), 0, h - 1)
         return img[row, col]
 
-    def box_mean(xy: np.ndarray, half: float) -> np.ndarray:
-        x0, x1, y0, y1 = pixel_box(xy, half)
-        total = sat[y1 + 1, x1 + 1] - sat[y0, x1 + 1] - sat[y1 + 1, x0] + sat[y0, x0]
-        return total / ((x1 - x0 + 1) * (y1 - y0 + 1))
-
-    def box_max(xy: np.ndarray, half: float) -> np.ndarray:
-        x0, x1, y0, y1 = pixel_box(xy, half)
-        span = max(int((x1 - x0).max(initial=0)), int((y1 - y0).max(initial=0)), 1)
-        m = min(int(np.ceil(np.log2(span))), len(pyramid) - 1)
-        lev = pyramid[m]
-        out = np.zeros(len(xy))
-        for yy in (y0 >> m, y1 >> m):
-            for xx in (x0 >> m, x1 >> m):
-                out = np.maximum(out, lev[np.minimum(yy, lev.shape[0] - 1), np.minimum(xx, lev.shape[1] - 1)])
-        return out
-    return Density(evaluate=evaluate, box_mean=box_mean, box_max=box_max, mean=float(img.mean()),
-                   name=name)
+    def box_stats(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+        span = 2 * half * max(w, h)                          # box size in level-0 pixels
+        m = int(np.clip(np.floor(np.log2(max(span, 1.0))), 0, top))
+        lev = means[m]
+        col = np.clip((xy[:, 0] * w).astype(np.int64) >> m, 0, lev.shape[1] - 1)
+        row = np.clip((xy[:, 1] * h).astype(np.int64) >> m, 0, lev.shape[0] - 1)
+        mean = lev[row, col]
+        mx_lev = min(m + 1, top)                               # cells >= box: 2x2 cover it
+        mxa = maxes[mx_lev]
+        x0 = np.clip(((xy[:, 0] - half) * w).astype(np.int64) >> mx_lev, 0, mxa.shape[1] - 1)
+        x1 = np.clip(((xy[:, 0] + half) * w).astype(np.int64) >> mx_lev, 0, mxa.shape[1] - 1)
+        y0 = np.clip(((xy[:, 1] - half) * h).astype(np.int64) >> mx_lev, 0, mxa.shape[0] - 1)
+        y1 = np.clip(((xy[:, 1] + half) * h).astype(np.int64) >> mx_lev, 0, mxa.shape[0] - 1)
+        upper = np.maximum(np.maximum(mxa[y0, x0], mxa[y0, x1]), np.maximum(mxa[y1, x0], mxa[y1, x1]))
+        return mean, upper
+    return Density(evaluate=evaluate, box_stats=box_stats, mean=float(img.mean()), name=name)
 
 
 def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> Density:
@@ -152,9 +146,10 @@ def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> D
             raise DensityError("density callable returned negative or non-finite values")
         return v
 
-    def at_centre(xy: np.ndarray, half: float) -> np.ndarray:
-        return evaluate(xy)
-    return Density(evaluate=evaluate, box_mean=at_centre, box_max=at_centre, mean=float(values.mean()),
+    def at_centre(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+        v = evaluate(xy)
+        return v, v
+    return Density(evaluate=evaluate, box_stats=at_centre, mean=float(values.mean()),
                    name=getattr(fn, "__name__", "callable"))
 
 
