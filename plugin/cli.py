@@ -147,6 +147,34 @@ def cmd_bench(args) -> None:
         save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
 
 
+def cmd_study(args) -> None:
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"output {out} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    _check_output(out / "x.png")
+    from trihex import study_points as st
+    if args.what == "uniform":
+        rows = st.uniform_quality(out, n=args.n, seeds=args.seeds, progress=not args.quiet)
+        print(f"{'sampler':<24} {'band(0,.5]':>10} {'|k|<=4':>8} {'peak':>6} {'aniso dB':>9} "
+              f"{'dmin':>6} {'worst':>6} {'NN':>6}")
+        for r in rows:
+            print(f"{r['sampler']:<24} {r['band_0_0.5']:>10.4f} {r['low_k_le_4']:>8.4f} "
+                  f"{r['radial_peak']:>6.2f} {r['anisotropy_db']:>9.2f} {r['dmin_mean']:>6.3f} "
+                  f"{r['dmin_worst']:>6.3f} {r['nn_mean']:>6.3f}")
+        print(f"white-noise anisotropy floor: {-10 * np.log10(args.seeds):.2f} dB; wrote "
+              f"{out / 'uniform_quality.png'} and .csv")
+    else:
+        ns = tuple(4 ** k for k in range(3, 8) if 4 ** k <= args.max_n)
+        rows = st.integration_error(out, ns=ns, seeds=args.seeds, progress=not args.quiet)
+        seen = set()
+        for r in rows:
+            if (r["sampler"], r["family"]) not in seen:
+                seen.add((r["sampler"], r["family"]))
+                print(f"{r['sampler']:<22} {r['family']:<12} slope {r['slope']:6.2f}")
+        print(f"wrote {out / 'integration_error.png'} and .csv")
+
+
 def cmd_fig2(args) -> None:
     from trihex.fig2 import figure2
     out = Path(args.out)
@@ -218,6 +246,20 @@ def make_parser() -> argparse.ArgumentParser:
     f.add_argument("--table", default=None)
     f.add_argument("--quiet", action="store_true", help="no progress bar")
     f.set_defaults(func=cmd_fig2)
+
+    st = sub.add_parser("study", help="studies: uniform point-set quality, integration error",
+                        description="'uniform': spectra, radial power, anisotropy and distances of "
+                        "trihex sets against white noise and a direct Lloyd optimization. "
+                        "'integration': MSE vs N on step edges, disks and Gaussians against white, "
+                        "jittered, scrambled Sobol and Lloyd.")
+    st.add_argument("what", choices=["uniform", "integration"])
+    st.add_argument("--out", default="results/study", help="output directory (default results/study)")
+    st.add_argument("-n", type=_positive_int, default=4096, help="points (uniform study; default 4096)")
+    st.add_argument("--max-n", type=_positive_int, default=16384,
+                    help="largest N of the integration study (default 16384)")
+    st.add_argument("--seeds", type=_positive_int, default=10, help="realizations (default 10)")
+    st.add_argument("--quiet", action="store_true")
+    st.set_defaults(func=cmd_study)
 
     b = sub.add_parser("bench", help="sampling speed against numpy's generator, in one run",
                        description="Uniform sampling time for n = 1e3 .. 1e{max-exp} (best of "
