@@ -39,7 +39,7 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                      help="what the offsets are keyed by (default type)")
     lut.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
     lut.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
-    lut.add_argument("--patches", type=int, default=3, help="patches per rank column (default 3)")
+    lut.add_argument("--patches", type=int, default=6, help="patches per rank column (default 6)")
     lut.add_argument("--iterations", type=int, default=15, help="Lloyd iterations (default 15)")
     lut.add_argument("--min-core", type=int, default=1500,
                      help="fewest core parents per patch (default 1500)")

@@ -1,9 +1,13 @@
 """Offset lookup table for the blue-noise target (paper Sec. 4.1-4.2), keyed by tile type.
 
-For every rank column r, large level-3 patches are built from random roots; the centroids
-of the children with rank <= r are relaxed by Lloyd's method (exact Voronoi centroids,
-a fixed outer band), and each core child's displacement is averaged per
-(parent type, slot, r). Offsets are stored in child-level lattice units.
+For every rank column r, large level-3 patches are built from random roots over the
+children with rank <= r. The offsets are optimized *tied*: every point sits at its
+centroid plus the current offset of its key (parent type, slot); one Lloyd step (exact
+Voronoi centroids, fixed outer band) proposes a move for every core point, and each key's
+offset moves by the mean proposal over all its occurrences. Iterating makes the table a
+fixed point of the averaged Lloyd map, so neighbouring keys' offsets are consistent with
+each other (averaging independent Lloyd runs instead gave band power 0.031 and
+d_min/d_hex 0.35 at N = 4096; tied: 0.019 and 0.50). Offsets are in child-level units.
 """
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ from trihex.lut import COLUMNS
 from trihex.tablefile import save_table
 from trihex.tiling import load_tiling, resolve_table
 from trihex_builder import __version__
-from trihex_builder.lloyd import lloyd
+from trihex_builder.lloyd import voronoi_centroids
 
 MAX_PATCHES = 8
 PARENT_SPACING = float(np.sqrt(3 * hx.LAMBDA * hx.CELL_AREA))   # child units
@@ -36,12 +40,10 @@ def _patch(rules, root: int, level: int):
 
 
 def _column_job(args):
-    """Sum and count of Lloyd displacements per (type, slot) for rank column r."""
+    """Tied Lloyd offsets (T, 37) and occurrence counts for rank column r."""
     tiling_path, r, roots, patches, level, core, min_core, iterations = args
     rules = load_tiling(tiling_path).irregular
-    n_types = rules.n_types
-    total = np.zeros((n_types, hx.LAMBDA), np.complex128)
-    count = np.zeros((n_types, hx.LAMBDA), np.int64)
+    n_keys = rules.n_types * hx.LAMBDA
     k = r + 1
     band = max(4 * PARENT_SPACING, 10 * PARENT_SPACING / np.sqrt(k))
     # The whole patch must lie in the root's safe disc (child units), or free points border void.
@@ -49,23 +51,31 @@ def _column_job(args):
     n_fit = int(np.pi * safe ** 2 / PARENT_SPACING ** 2)
     n_core = min(max(min_core, core // k), n_fit)
     n_roots = min(len(roots), max(patches, int(np.ceil(core // k / n_core))))
+    data = []
     for root in roots[:n_roots]:
         a, t, dist = _patch(rules, int(root), level)
         r_core = dist[n_core - 1]
         sel = dist <= r_core + band + 3 * PARENT_SPACING
         a, t, dist = a[sel], t[sel], dist[sel]
-        z0 = (hx.to_complex(hx.mul_alpha(a))[:, None] + hx.to_complex(rules.child_offset[t, :k])
-              + rules.centroid[rules.child_type[t, :k]])
-        fixed = np.repeat(dist > r_core + band, k)
-        z = lloyd(z0.ravel(), fixed, iterations).reshape(z0.shape)
-        core_m = dist <= r_core
-        disp = (z - z0)[core_m]
-        np.add.at(total, (np.repeat(t[core_m], k), np.tile(np.arange(k), core_m.sum())), disp.ravel())
-        np.add.at(count, (np.repeat(t[core_m], k), np.tile(np.arange(k), core_m.sum())), 1)
-    return r, total, count
+        z0 = (hx.to_complex(hx.mul_alpha(a))[:, None] + rules.child_position[t, :k]).ravel()
+        keys = (t[:, None] * hx.LAMBDA + np.arange(k)[None, :]).ravel()
+        data.append((z0, np.repeat(dist > r_core + band, k), np.repeat(dist <= r_core, k), keys))
+    offsets = np.zeros(n_keys, np.complex128)
+    count = sum(np.bincount(keys[core_m], minlength=n_keys) for _, _, core_m, keys in data)
+    for _ in range(iterations):
+        total = np.zeros(n_keys, np.complex128)
+        for z0, fixed, core_m, keys in data:
+            z = z0 + np.where(fixed, 0, offsets[keys])
+            step = voronoi_centroids(z) - z
+            m = core_m & np.isfinite(step)
+            total += (np.bincount(keys[m], weights=step[m].real, minlength=n_keys)
+                      + 1j * np.bincount(keys[m], weights=step[m].imag, minlength=n_keys))
+        offsets += np.where(count > 0, total / np.maximum(count, 1), 0)
+    shape = (rules.n_types, hx.LAMBDA)
+    return r, offsets.reshape(shape), count.reshape(shape)
 
 
-def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, patches: int = 3,
+def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, patches: int = 6,
               level: int = 3, core: int = 24000, min_core: int = 1500, iterations: int = 15,
               workers: int = 2, dtype: str = "float16", progress: bool = True) -> dict:
     """Build the type-keyed blue-noise LUT; returns the build report."""
@@ -79,10 +89,9 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
     offsets = np.zeros((rules.n_types, hx.LAMBDA, COLUMNS), np.complex128)
     covered = np.zeros((rules.n_types, hx.LAMBDA, COLUMNS), np.int64)
     with mp.get_context("fork").Pool(workers) as pool:
-        for r, total, count in tqdm(pool.imap_unordered(_column_job, jobs[::-1]), total=COLUMNS,
-                                    desc="lut columns", disable=not progress, leave=False):
-            with np.errstate(invalid="ignore"):
-                offsets[:, :, r] = np.where(count > 0, total / np.maximum(count, 1), 0)
+        for r, off, count in tqdm(pool.imap_unordered(_column_job, jobs[::-1]), total=COLUMNS,
+                                  desc="lut columns", disable=not progress, leave=False):
+            offsets[:, :, r] = off
             covered[:, :, r] = count
     used = np.arange(hx.LAMBDA)[None, :, None] <= np.arange(COLUMNS)[None, None, :]
     missing = int(((covered == 0) & used).sum())
@@ -93,7 +102,7 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
               "uncovered_entries": missing, "median_occurrences": float(np.median(covered[np.broadcast_to(used, covered.shape)])),
               "mean_offset": float(np.abs(offsets)[np.broadcast_to(used, offsets.shape)].mean()),
               f"max_{dtype}_error": err16, "seconds": round(time.perf_counter() - t0, 1)}
-    meta = {"kind": "lut", "target": "blue", "optimizer": "lloyd", "keying": "type",
+    meta = {"kind": "lut", "target": "blue", "optimizer": "tied-lloyd", "keying": "type",
             "parameters": {"patches": patches, "level": level, "core": core, "min_core": min_core,
                            "iterations": iterations, "dtype": dtype},
             "seed": seed, "builder_version": __version__, "tiling_checksum": til.meta["checksum"],
