@@ -30,9 +30,10 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     t.add_argument("--rank-level", type=int, default=3,
                    help="subdivision level of the ranking patch (default 3)")
     lut = sub.add_parser("lut", help="an offset lookup table for a target spectrum",
-                         description="Build an offset LUT: Lloyd relaxation (exact Voronoi "
-                         "centroids) of the rank-<=r children on large patches, displacements "
-                         "averaged per (parent type, slot, r).")
+                         description="Build an offset LUT by tied Lloyd relaxation: the "
+                         "rank-<=r children of large patches sit at centroid + offset[parent type, "
+                         "slot, r]; each Lloyd step (exact Voronoi centroids) moves every offset by "
+                         "the mean proposal over its occurrences (~6.6 min on 2 cores).")
     lut.add_argument("--out", default="tables/blue.npz", help="default tables/blue.npz")
     lut.add_argument("--target", default="blue", choices=["blue"], help="target spectrum (default blue)")
     lut.add_argument("--states", default="type", choices=["type"],
