@@ -11,7 +11,10 @@ d_min/d_hex 0.35 at N = 4096; tied: 0.019 and 0.50). Offsets are in child-level 
 """
 from __future__ import annotations
 
+import hashlib
 import multiprocessing as mp
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -77,8 +80,14 @@ def _column_job(args):
 
 def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, patches: int = 6,
               level: int = 3, core: int = 24000, min_core: int = 1500, iterations: int = 15,
-              workers: int = 2, dtype: str = "float16", progress: bool = True) -> dict:
-    """Build the type-keyed blue-noise LUT; returns the build report."""
+              workers: int = 2, dtype: str = "float16", progress: bool = True,
+              keep_parts: bool = False) -> dict:
+    """Build the type-keyed blue-noise LUT; returns the build report.
+
+    Finished columns are saved under ``.<out>.parts/`` as they arrive, so an interrupted
+    build resumes where it stopped; the parts are removed once the table is written
+    (``keep_parts`` keeps them).
+    """
     t0 = time.perf_counter()
     tiling_path = str(resolve_table(tiling))
     til = load_tiling(tiling_path)
@@ -88,11 +97,28 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
              level, core, min_core, iterations) for r in range(COLUMNS)]
     offsets = np.zeros((rules.n_types, hx.LAMBDA, COLUMNS), np.complex128)
     covered = np.zeros((rules.n_types, hx.LAMBDA, COLUMNS), np.int64)
+    # Resumable: each finished column is kept under <out>.parts/ until the table is written.
+    fingerprint = hashlib.sha256(repr((til.meta["checksum"], seed, patches, level, core, min_core,
+                                       iterations, __version__)).encode()).hexdigest()[:16]
+    parts = Path(out).parent / f".{Path(out).name}.parts"
+    parts.mkdir(exist_ok=True)
+    todo = []
+    for job in jobs:
+        part = parts / f"{fingerprint}-r{job[1]:02d}.npz"
+        if part.is_file():
+            with np.load(part) as f:
+                offsets[:, :, job[1]], covered[:, :, job[1]] = f["offsets"], f["count"]
+        else:
+            todo.append(job)
     with mp.get_context("fork").Pool(workers) as pool:
-        for r, off, count in tqdm(pool.imap_unordered(_column_job, jobs[::-1]), total=COLUMNS,
-                                  desc="lut columns", disable=not progress, leave=False):
+        for r, off, count in tqdm(pool.imap_unordered(_column_job, todo[::-1]), total=COLUMNS,
+                                  initial=COLUMNS - len(todo), desc="lut columns",
+                                  disable=not progress, leave=False):
             offsets[:, :, r] = off
             covered[:, :, r] = count
+            tmp = parts / f".{fingerprint}-r{r:02d}.tmp.npz"
+            np.savez(tmp, offsets=off, count=count)
+            os.replace(tmp, parts / f"{fingerprint}-r{r:02d}.npz")
     used = np.arange(hx.LAMBDA)[None, :, None] <= np.arange(COLUMNS)[None, None, :]
     missing = int(((covered == 0) & used).sum())
     arr = np.stack([offsets.real, offsets.imag], axis=-1).astype(dtype)
@@ -109,4 +135,6 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
             "fallback": "uncovered entries are zero offsets (the child centroid)",
             "report": {k: v for k, v in report.items() if k != "seconds"}}
     save_table(out, {"offsets": arr, "key_of_state": np.arange(rules.n_types, dtype=np.int32)}, meta)
+    if not keep_parts:
+        shutil.rmtree(parts, ignore_errors=True)
     return report

@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from trihex import tiling as T
 
@@ -28,14 +29,24 @@ def test02_build_rejects_bad_output(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
 
 
-def test03_quick_lut_build(tmp_path):
-    out = tmp_path / "lut.npz"
-    res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "lut", "--out", str(out),
-                          "--patches", "1", "--iterations", "2", "--min-core", "200", "--quiet"],
-                         capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+def test03_quick_lut_build_resumes(tmp_path):
+    """A quick LUT build; a rerun after an interrupt reuses the finished columns: same bytes."""
     from trihex.sampling import sample
+    from trihex_builder import lut as L
+    kw = dict(patches=1, iterations=2, min_core=200, workers=2, progress=False)
+    out = tmp_path / "lut.npz"
+    L.build_lut(out, keep_parts=True, **kw)
+    ref = out.read_bytes()
     assert sample(500, seed=1, table=out).shape == (500, 2)
+    parts = sorted((tmp_path / ".lut.npz.parts").glob("*.npz"))
+    assert len(parts) == 36
+    # an interrupted build: no table yet, only some columns finished
+    out.unlink()
+    for p in parts[::2]:
+        p.unlink()
+    L.build_lut(out, **kw)
+    assert out.read_bytes() == ref
+    assert not (tmp_path / ".lut.npz.parts").exists()
 
 
 def test04_lut_for_another_tiling_is_refused(tmp_path):
@@ -46,6 +57,5 @@ def test04_lut_for_another_tiling_is_refused(tmp_path):
     meta["tiling_checksum"] = "0" * 64
     meta.pop("checksum")
     save_table(tmp_path / "other.npz", arrays, meta)
-    import pytest
     with pytest.raises(TableError, match="another tiling"):
         load_lut(tmp_path / "other.npz")
