@@ -147,12 +147,21 @@ def cmd_bench(args) -> None:
         save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
 
 
-def cmd_study(args) -> None:
-    out = Path(args.out)
+def _output_dir(path: str) -> Path:
+    """Create (if needed) a writable output directory, failing fast with one line."""
+    out = Path(path)
     if out.exists() and not out.is_dir():
         raise CLIError(f"output {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    _check_output(out / "x.png")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CLIError(f"cannot create output directory {out} ({exc.strerror})") from None
+    _check_output(out / "probe.png")
+    return out
+
+
+def cmd_study(args) -> None:
+    out = _output_dir(args.out)
     from trihex import study_points as st
     if args.what == "uniform":
         rows = st.uniform_quality(out, n=args.n, seeds=args.seeds, progress=not args.quiet)
@@ -177,11 +186,7 @@ def cmd_study(args) -> None:
 
 def cmd_fig2(args) -> None:
     from trihex.fig2 import figure2
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CLIError(f"output {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    _check_output(out / "fig2.png")
+    out = _output_dir(args.out)
     figure2(out, n=args.n, realizations=args.realizations, table=args.table, progress=not args.quiet)
 
 
