@@ -45,11 +45,14 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
     for level in range(max_level + 1):
         if len(types) == 0:
             break
-        kids, ktypes = rules.subdivide(anchors, types)
-        kz = rules.centroids(kids, ktypes).reshape(-1, _LAM)
+        # children's complex centroids straight from the parents' anchors (integer anchors
+        # only for the tiles that are refined further)
+        kz = (hx.ALPHA_C * hx.to_complex(anchors))[:, None] + rules.child_position[types]
         ku = pl.to_unit(kz, level + 1)
-        xy = np.stack([np.clip(ku.real, 0, np.nextafter(1, 0)),
-                       np.clip(ku.imag, 0, np.nextafter(1, 0))], axis=-1).reshape(-1, 2)
+        xy = np.empty(ku.shape + (2,))
+        np.clip(ku.real, 0, np.nextafter(1, 0), out=xy[..., 0])
+        np.clip(ku.imag, 0, np.nextafter(1, 0), out=xy[..., 1])
+        xy = xy.reshape(-1, 2)
         area = area0 / _LAM ** level
         half = 0.5 * np.sqrt(area / _LAM)                                   # child footprint
         mean, upper = density.box_stats(xy, half)
@@ -68,12 +71,12 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
         go = np.nonzero(~final)[0]
         if len(go) == 0:
             break
+        kids, ktypes = rules.subdivide(anchors[go], types[go])
         kid_state = (lut.state_trans[np.repeat(states[go], _LAM), np.tile(np.arange(_LAM), len(go))]
-                     if lut.state_trans is not None else ktypes.reshape(-1, _LAM)[go].ravel())
-        idx = (go[:, None] * _LAM + np.arange(_LAM)).ravel()
+                     if lut.state_trans is not None else ktypes)
         reach = TILE_REACH * s0 / 37.0 ** ((level + 1) / 2)
-        alive = _in_window(ku.ravel()[idx], reach)
-        anchors, types, states = kids[idx][alive], ktypes[idx][alive], kid_state[alive]
+        alive = _in_window(ku[go].ravel(), reach)
+        anchors, types, states = kids[alive], ktypes[alive], kid_state[alive]
         pslot = np.repeat(slot[go], _LAM)[alive]
         slot = np.tile(np.arange(_LAM), len(go))[alive]
     u = np.concatenate(out) if out else np.zeros(0, complex)
