@@ -45,6 +45,9 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     lut.add_argument("--min-core", type=int, default=1500,
                      help="fewest core parents per patch (default 1500)")
     lut.add_argument("--dtype", default="float16", choices=["float16", "float32"])
+    lut.add_argument("--smooth", type=float, default=0.0,
+                     help="Gaussian smoothing of offsets across rank columns, sigma in columns "
+                     "(paper Sec. 4.1; default 0 = off)")
     for q in (t, lut):
         q.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
         q.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -63,8 +66,11 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
             if k in ("solutions", "rank_roots", "rank_level", "patches", "iterations", "min_core",
                      "workers") and v is not None}
     bad = [k for k, v in ints.items() if v < 1]
+    if getattr(args, "smooth", 0.0) < 0:
+        bad.append("smooth")
     if bad:
-        print(f"{prog}: error: --{bad[0].replace('_', '-')} must be >= 1", file=sys.stderr)
+        what = "must be >= 0" if bad[0] == "smooth" else "must be >= 1"
+        print(f"{prog}: error: --{bad[0].replace('_', '-')} {what}", file=sys.stderr)
         return 2
     workers = args.workers or min(2, os.cpu_count() or 1)
     if args.what == "tiling":
@@ -79,7 +85,8 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
         try:
             report = build_lut(out, tiling=args.tiling, seed=args.seed, patches=args.patches,
                                iterations=args.iterations, min_core=args.min_core, workers=workers,
-                               dtype=args.dtype, progress=not args.quiet)
+                               dtype=args.dtype, progress=not args.quiet,
+                               smooth=args.smooth)
         except TableError as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             return 2

@@ -78,15 +78,29 @@ def _column_job(args):
     return r, offsets.reshape(shape), count.reshape(shape)
 
 
+def smooth_columns(offsets: np.ndarray, valid: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing along the last axis (rank columns) over valid entries only."""
+    r = np.arange(offsets.shape[-1])
+    w = np.exp(-0.5 * ((r[:, None] - r[None, :]) / sigma) ** 2)             # (R, R)
+    v = valid.astype(np.float64)
+    num = (offsets * v) @ w.T
+    den = v @ w.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(den > 0, num / den, 0)
+    return np.where(valid, out, offsets)
+
+
 def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, patches: int = 6,
               level: int = 3, core: int = 24000, min_core: int = 1500, iterations: int = 15,
               workers: int = 2, dtype: str = "float16", progress: bool = True,
-              keep_parts: bool = False) -> dict:
+              keep_parts: bool = False, smooth: float = 0.0) -> dict:
     """Build the type-keyed blue-noise LUT; returns the build report.
 
     Finished columns are saved under ``.<out>.parts/`` as they arrive, so an interrupted
     build resumes where it stopped; the parts are removed once the table is written
-    (``keep_parts`` keeps them).
+    (``keep_parts`` keeps them). ``smooth`` > 0: Gaussian smoothing of every (type, slot)
+    offset across the rank columns r >= slot where it is used (sigma in columns, paper
+    Sec. 4.1), with weights renormalized over the used and covered columns.
     """
     t0 = time.perf_counter()
     tiling_path = str(resolve_table(tiling))
@@ -121,6 +135,8 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
             os.replace(tmp, parts / f"{fingerprint}-r{r:02d}.npz")
     used = np.arange(hx.LAMBDA)[None, :, None] <= np.arange(COLUMNS)[None, None, :]
     missing = int(((covered == 0) & used).sum())
+    if smooth > 0:
+        offsets = smooth_columns(offsets, (covered > 0) & used, smooth)
     arr = np.stack([offsets.real, offsets.imag], axis=-1).astype(dtype)
     err16 = float(np.abs(arr[..., 0].astype(np.float64) + 1j * arr[..., 1] - offsets)[
         np.broadcast_to(used, offsets.shape)].max())
@@ -130,7 +146,8 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
               f"max_{dtype}_error": err16, "seconds": round(time.perf_counter() - t0, 1)}
     meta = {"kind": "lut", "target": "blue", "optimizer": "tied-lloyd", "keying": "type",
             "parameters": {"patches": patches, "level": level, "core": core, "min_core": min_core,
-                           "iterations": iterations, "dtype": dtype},
+                           "iterations": iterations, "dtype": dtype,
+                           **({"smooth": smooth} if smooth > 0 else {})},
             "seed": seed, "builder_version": __version__, "tiling_checksum": til.meta["checksum"],
             "fallback": "uncovered entries are zero offsets (the child centroid)",
             "report": {k: v for k, v in report.items() if k != "seconds"}}

@@ -59,3 +59,15 @@ def test04_lut_for_another_tiling_is_refused(tmp_path):
     save_table(tmp_path / "other.npz", arrays, meta)
     with pytest.raises(TableError, match="another tiling"):
         load_lut(tmp_path / "other.npz")
+
+
+def test05_smoothing_across_columns():
+    from trihex_builder.lut import smooth_columns
+    off = np.zeros((1, 37, 36), complex)
+    off[0, 0, :] = np.arange(36)                 # linear in r: unchanged inside
+    off[0, 5, 10] = 1.0
+    valid = np.arange(37)[None, :, None] <= np.arange(36)[None, None, :]
+    out = smooth_columns(off, valid, 1.5)
+    assert np.allclose(out[0, 0, 8:28], np.arange(8, 28), atol=1e-6)
+    assert out[0, 5, 10].real < 1.0 and out[0, 5, 11].real > 0      # spread to neighbours
+    assert np.all(out[0, 5, :5] == 0)                                  # unused entries untouched
