@@ -16,7 +16,8 @@ class _Parser(argparse.ArgumentParser):
 def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     p = _Parser(prog=prog, description="Offline builder of the trihex tables. Deterministic for a "
                 "seed (same seed, same bytes).")
-    sub = p.add_subparsers(dest="what", metavar="{tiling,lut}", parser_class=_Parser, required=True)
+    sub = p.add_subparsers(dest="what", metavar="{tiling,lut,states}", parser_class=_Parser,
+                           required=True)
     t = sub.add_parser("tiling", help="the tiling table (modifiers, hextiles, rules, ranks)",
                        description="Build the tiling table: triple-edge modifiers, bi-periodic "
                        "irregular hextiles, 407 balanced trihex rules (and 11 regular ones), "
@@ -48,7 +49,14 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     lut.add_argument("--smooth", type=float, default=0.0,
                      help="Gaussian smoothing of offsets across rank columns, sigma in columns "
                      "(paper Sec. 4.1; default 0 = off)")
-    for q in (t, lut):
+    stt = sub.add_parser("states", help="the structural-state closure (l = 1)",
+                         description="Structural states: a tile's type plus its 1-ring of "
+                         "edge-adjacent trihexes; closure from the root tiles with the transition "
+                         "table child state = f(parent state, slot) (~65 s on 2 cores, 139k states "
+                         "for the committed tiling; 3 MB).")
+    stt.add_argument("--out", default="tables/states.npz", help="default tables/states.npz")
+    stt.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
+    for q in (t, lut, stt):
         q.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
         q.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
@@ -79,6 +87,9 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
                               rank_roots=args.rank_roots, rank_level=args.rank_level,
                               progress=not args.quiet)
         report.pop("modifier_assignment", None)
+    elif args.what == "states":
+        from trihex_builder.states import build_states
+        report = build_states(out, tiling=args.tiling, workers=workers, progress=not args.quiet)
     else:
         from trihex.tablefile import TableError
         from trihex_builder.lut import build_lut

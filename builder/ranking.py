@@ -44,7 +44,6 @@ def rank_children(rules: RuleSet, anchors: np.ndarray, types: np.ndarray, interi
     n_types, lam = rules.child_type.shape
     kid_c = (hx.to_complex(hx.mul_alpha(anchors))[:, None] + hx.to_complex(rules.child_offset[types])
              + rules.centroid[rules.child_type[types]])                      # (M, 37)
-    parent_c = rules.centroids(anchors, types) * hx.ALPHA_C
     rank = np.full((n_types, lam), -1, dtype=np.int64)
     # Rank 0: nearest the parent centroid (rule-intrinsic geometry).
     own = hx.to_complex(rules.child_offset) + rules.centroid[rules.child_type]

@@ -154,11 +154,6 @@ def phasors(centroids: np.ndarray) -> np.ndarray:
     return np.exp(-2j * np.pi * xy @ RECIPROCAL_RINGS.T).sum(axis=-2)
 
 
-def imbalance(centroids: np.ndarray) -> float:
-    """max_k |sum_i exp(-2 pi i k.c_i)| / n over the reciprocal rings."""
-    return float(np.abs(phasors(centroids)).max() / len(centroids))
-
-
 def decompose(region: np.ndarray, rng: np.random.Generator, n_solutions: int = 12,
               noise: float = 1.5, bias: float = 3.0, max_nodes: int = 1000, max_tries: int = 20000
               ) -> tuple[list[np.ndarray], int]:

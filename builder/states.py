@@ -91,3 +91,30 @@ def closure(rules: RuleSet, workers: int = 2, progress: bool = True, max_states:
     bar.close()
     table = np.array([[index[s] for s in row] for row in trans], dtype=np.int32)
     return states, table
+
+
+def build_states(out, tiling=None, workers: int = 2, progress: bool = True) -> dict:
+    """Run the closure for the tiling's irregular rules and write a 'states' table."""
+    import time
+
+    from trihex.tablefile import save_table
+    from trihex.tiling import load_tiling, resolve_table
+    from trihex_builder import __version__
+    t0 = time.perf_counter()
+    til = load_tiling(resolve_table(tiling))
+    rules = til.irregular
+    states, trans = closure(rules, workers=workers, progress=progress)
+    index = {s: i for i, s in enumerate(states)}
+    root_state = np.array([index[(int(t), ())] for t in rules.root_types], dtype=np.int32)
+    ring = np.array([len(s[1]) for s in states], dtype=np.int8)
+    state_type = np.array([s[0] for s in states], dtype=np.int16)
+    report = {"states": len(states), "indices": len(states) * hx.LAMBDA,
+              "per_type_mean": round(len(states) / rules.n_types, 1),
+              "ring_size_counts": np.bincount(ring).tolist(),
+              "seconds": round(time.perf_counter() - t0, 1)}
+    meta = {"kind": "states", "l": 1, "builder_version": __version__,
+            "tiling_checksum": til.meta["checksum"],
+            "report": {k: v for k, v in report.items() if k != "seconds"}}
+    save_table(out, {"state_trans": trans, "state_type": state_type, "root_state": root_state,
+                     "ring_size": ring}, meta)
+    return report
