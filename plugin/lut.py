@@ -30,6 +30,25 @@ class Lut:
     tiling: Tiling
     meta: dict
 
+    def position_table(self, rules) -> tuple[np.ndarray, bool]:
+        """(table (K, 36, 36) complex per (row, column, slot <= 35), folded).
+
+        Rows are the offset rows, laid out by column so one parent reads 36 contiguous
+        values. For a type-keyed table (rows = types) the child positions are folded in
+        (folded = True: one gather per parent); otherwise the caller adds them per type.
+        """
+        cache = self.__dict__.setdefault("_cache", {})
+        if "table" not in cache:
+            by_col = np.ascontiguousarray(self.offsets[:, :COLUMNS, :].transpose(0, 2, 1))
+            if self.state_trans is None and np.array_equal(self.key_of_state,
+                                                           np.arange(rules.n_types)):
+                by_col = by_col + rules.child_position[:, None, :COLUMNS]
+                cache["folded"] = True
+            else:
+                cache["folded"] = False
+            cache["table"] = by_col
+        return cache["table"], cache["folded"]
+
     def lookup(self, parent_key: np.ndarray, slot: np.ndarray, column: np.ndarray) -> np.ndarray:
         """Complex offsets (child-level units) for children of parents with these keys."""
         return self.offsets[self.key_of_state[parent_key], slot, column]

@@ -64,7 +64,7 @@ def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | Non
         pts = _select(rules, lut, pl, level, cc, n, root_state)
         if pts is not None:
             return pts
-        target *= 1.1 + 2.0 / n      # rare (tiny n): a denser placement, then truncation
+        target *= 1.25               # rare (tiny n): a denser placement, then truncation
     raise RuntimeError(f"could not place {n} points")
 
 
@@ -73,66 +73,56 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
     """The n points of smallest dither key, each parent's offsets read in the column of
     its final kept count; None when even 36 children per parent give fewer than n.
 
-    The last subdivision is one complex broadcast per parent: child position =
-    alpha * parent anchor + (child offset + child centroid) + LUT offset.
+    With threshold t in [s0, s0 + 1), every parent keeps its slots < s0 and its slot s0
+    when s0 + frac < t: the n smallest keys are all kept children of slots < s0 plus the
+    slot-s0 children of the parents with the smallest frac. The last subdivision is one
+    complex broadcast per parent: alpha * anchor + (child position + LUT offset)[column].
     """
     d = descend(rules, pl, level - 1, trans=lut.state_trans, root_state=root_state)
-    keep = COLUMNS                                                          # slots 0..35
     frac = d.slot / _LAM + d.parent_slot / _LAM ** 2                       # (P,)
+    table, folded = lut.position_table(rules)                              # (K, 36, 36)
     rows = lut.key_of_state[d.states]
     a = pl.scale                                                           # level-L map
-    z_raw = rules.child_position[d.types, :keep] * a
-    z_raw += (a * hx.to_complex(hx.mul_alpha(d.anchors)) + pl.shift)[:, None]
-    slots = np.arange(keep)
+    base = (a * hx.to_complex(hx.mul_alpha(d.anchors)) + pl.shift)[:, None]
+
+    def place_rows(r: np.ndarray | slice, col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        zz = table[rows[r], col]
+        if not folded:
+            zz += rules.child_position[d.types[r], :COLUMNS]
+        zz *= a
+        zz += base[r]
+        x, y = zz.real, zz.imag
+        return zz, (x >= 0) & (x < 1) & (y >= 0) & (y < 1)
+
     thr = c
-    z = None
-    for _ in range(6):
-        column = np.clip(np.ceil(thr - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
-        del z                                                              # bound peak memory
-        z = lut.offsets[rows, :keep, column]
-        z *= a
-        z += z_raw
-        x, y = z.real, z.imag
-        ok = slots[None, :] < (thr - frac)[:, None]                       # key < threshold
-        ok &= x >= 0
-        ok &= x < 1
-        ok &= y >= 0
-        ok &= y < 1
-        idx = np.flatnonzero(ok)
-        del ok, x, y
-        if len(idx) < n:
-            if thr >= COLUMNS:
-                return None
-            thr = min(thr + 0.25, float(COLUMNS))
+    column = np.clip(np.ceil(thr - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
+    z, inside = place_rows(slice(None), column)
+    for _ in range(12):
+        s0 = min(int(np.floor(thr)), COLUMNS - 1)
+        fixed = inside[:, :s0]
+        need = n - int(np.count_nonzero(fixed))
+        var = np.flatnonzero(inside[:, s0])
+        if need < 0 or need > len(var):
+            # jump to the slot where the n-th key falls (counts of inside children per slot)
+            before = np.concatenate([[0], np.cumsum(np.count_nonzero(inside, axis=0))])
+            s_new = int(np.searchsorted(before, n, side="right")) - 1      # before[s] <= n
+            if s_new >= COLUMNS:
+                return None                                                # fewer than n in all
+            thr = s_new + 0.5
+            new_col = np.clip(np.ceil(thr - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
+            changed = np.flatnonzero(new_col != column)
+            column = new_col
+            if len(changed):
+                z[changed], inside[changed] = place_rows(changed, column[changed])
             continue
-        mask = _smallest(_keys(idx, frac, keep), n)
-        sel = idx[mask]
-        del idx, mask
-        new_thr = float(_keys(sel, frac, keep).max()) + 1e-9               # final threshold c*
-        if new_thr >= thr - 1e-9 or np.array_equal(
-                np.clip(np.ceil(new_thr - frac) - 1, 0, COLUMNS - 1), column):
-            # every selected child has slot <= its parent's column (key <= threshold)
-            del z_raw
-            return z.ravel()[sel].view(np.float64).reshape(-1, 2)         # (re, im) pairs
-        thr = new_thr
+        chosen = var[np.argsort(frac[var], kind="stable")[:need]]
+        c_star = (s0 + frac[chosen].max() + 1e-12) if need else float(s0)  # final threshold
+        new_col = np.clip(np.ceil(c_star - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
+        changed = np.flatnonzero(new_col != column)
+        if len(changed) == 0:
+            pts = np.concatenate([z[:, :s0][fixed], z[chosen, s0]])
+            return pts.view(np.float64).reshape(-1, 2)                     # (re, im) pairs
+        column = new_col
+        z[changed], inside[changed] = place_rows(changed, column[changed])
+        thr = c_star
     return None
-
-
-def _keys(flat: np.ndarray, frac: np.ndarray, keep: int) -> np.ndarray:
-    """Dither keys slot + frac[parent] of flat (parent, slot) indices, few temporaries."""
-    parent = flat // keep
-    key = frac[parent]
-    del parent
-    key += flat % keep
-    return key
-
-
-def _smallest(keys: np.ndarray, n: int) -> np.ndarray:
-    """Boolean mask of the n smallest keys, ties broken by position (order preserved)."""
-    if len(keys) == n:
-        return np.ones(n, dtype=bool)
-    kth = np.partition(keys, n - 1)[n - 1]
-    mask = keys < kth
-    ties = np.flatnonzero(keys == kth)[: n - int(mask.sum())]
-    mask[ties] = True
-    return mask
