@@ -92,7 +92,11 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
         zz *= a
         zz += base[r]
         x, y = zz.real, zz.imag
-        return zz, (x >= 0) & (x < 1) & (y >= 0) & (y < 1)
+        ok = x >= 0
+        ok &= x < 1
+        ok &= y >= 0
+        ok &= y < 1
+        return zz, ok
 
     thr = c
     column = np.clip(np.ceil(thr - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
@@ -120,8 +124,9 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
         new_col = np.clip(np.ceil(c_star - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
         changed = np.flatnonzero(new_col != column)
         if len(changed) == 0:
-            pts = np.concatenate([z[:, :s0][fixed], z[chosen, s0]])
-            return pts.view(np.float64).reshape(-1, 2)                     # (re, im) pairs
+            inside[:, s0:] = False                                         # keep slots < s0 ...
+            inside[chosen, s0] = True                                      # ... and the chosen
+            return z[inside].view(np.float64).reshape(-1, 2)               # (re, im) pairs
         column = new_col
         z[changed], inside[changed] = place_rows(changed, column[changed])
         thr = c_star
