@@ -3,8 +3,9 @@
 Count control: with L the final level, every level-(L-1) parent keeps the children whose
 dither key  slot + parent_slot/37 + grandparent_slot/37^2  is below c (a three-digit
 generalization of the reference's two-level rank dither). Exactly n points come from
-keeping the n smallest keys among the candidates that land in the square. Offsets are
-read in column r = floor(c - digits), the parent's kept count minus one.
+keeping the n smallest keys among the candidates that land in the square (the final
+threshold c* is the n-th key). Offsets are read in column r = ceil(c* - digits) - 1, the
+parent's kept count minus one.
 
 Since the placement may scale the tiling freely, uniform sets fix c = UNIFORM_C = 35.5
 children per parent (rank columns 34-35, the best measured: band power 0.03 vs 0.05-0.18
