@@ -39,7 +39,6 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     lut.add_argument("--target", default="blue", choices=["blue"], help="target spectrum (default blue)")
     lut.add_argument("--states", default="type", choices=["type"],
                      help="what the offsets are keyed by (default type)")
-    lut.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
     lut.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
     lut.add_argument("--patches", type=int, default=6, help="patches per rank column (default 6)")
     lut.add_argument("--iterations", type=int, default=15, help="Lloyd iterations (default 15)")
@@ -55,7 +54,8 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                          "table child state = f(parent state, slot) (~65 s on 2 cores, 139k states "
                          "for the committed tiling; 3 MB).")
     stt.add_argument("--out", default="tables/states.npz", help="default tables/states.npz")
-    stt.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
+    for q in (lut, stt):
+        q.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
     for q in (t, lut, stt):
         q.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
         q.add_argument("--quiet", action="store_true", help="no progress bars")
