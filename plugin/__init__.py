@@ -1,2 +1,20 @@
-"""trihex: tile-based sampling with user-specified Fourier spectra (Wachtel et al. 2014)."""
+"""trihex: tile-based sampling with user-specified Fourier spectra (Wachtel et al. 2014).
+
+``trihex.sample`` draws point sets; importing trihex after ``mi.set_variant(...)``
+registers the Mitsuba sampler ``trihex`` (or call ``trihex.register()`` later).
+"""
+import sys
+
 __version__ = "0.1.0"
+
+from trihex.sampling import sample  # noqa: E402
+from trihex.sampler import register  # noqa: E402
+
+
+def _register_if_variant_active() -> None:
+    mi = sys.modules.get("mitsuba")
+    if mi is not None and getattr(mi, "variant", lambda: None)() is not None:
+        register()
+
+
+_register_if_variant_active()

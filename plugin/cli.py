@@ -160,22 +160,68 @@ def _output_dir(path: str) -> Path:
     return out
 
 
+def _csv_list(text: str, valid, what: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if t not in valid]
+    if bad or not items:
+        raise CLIError(f"unknown {what} '{','.join(bad) or text}'; valid: {', '.join(valid)}")
+    return items
+
+
+def _spp_list(text: str) -> list[int]:
+    try:
+        spps = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise CLIError(f"--spp expects comma-separated positive integers, got '{text}'") from None
+    if not spps or min(spps) < 1:
+        raise CLIError(f"--spp expects comma-separated positive integers, got '{text}'")
+    return spps
+
+
+def cmd_study_pixel(args) -> None:
+    from trihex import render as rd
+    from trihex.study_pixel import SAMPLERS, pixel_study, summarize
+    scenes = _csv_list(args.scenes, list(rd.SCENES), "scene") if args.scenes else list(rd.SCENES)
+    samplers = _csv_list(args.samplers, SAMPLERS, "sampler") if args.samplers else list(SAMPLERS)
+    spps = _spp_list(args.spp)
+    out = _output_dir(args.out)
+    try:
+        rows, bias = pixel_study(out, scenes=scenes, spps=spps, seeds=args.seeds or 4,
+                                 res=args.res, samplers=samplers, bias_renders=args.bias_renders,
+                                 images=args.images, progress=not args.quiet)
+    except rd.RenderError as exc:
+        raise CLIError(str(exc)) from None
+    summ = summarize(rows)
+    print(f"{'scene':<12} {'sampler':<12} {'spp':>5} {'MSE':>10} {'seconds':>8} {'MSE/indep':>9}")
+    for key, v in summ.items():
+        scene, sampler, spp = key.split("|")
+        ind = summ.get(f"{scene}|independent|{spp}")
+        ratio = f"{v['mse'] / ind['mse']:9.3f}" if ind else f"{'':9}"
+        print(f"{scene:<12} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} {ratio}")
+    for scene, b in bias.items():
+        print(f"bias {scene}: mean of {b['renders']} trihex renders at {b['spp']} spp, "
+              f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
+    print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'}")
+
+
 def cmd_study(args) -> None:
+    if args.what == "pixel":
+        return cmd_study_pixel(args)
     out = _output_dir(args.out)
     from trihex import study_points as st
     if args.what == "uniform":
-        rows = st.uniform_quality(out, n=args.n, seeds=args.seeds, progress=not args.quiet)
+        rows = st.uniform_quality(out, n=args.n, seeds=args.seeds or 10, progress=not args.quiet)
         print(f"{'sampler':<24} {'band(0,.5]':>10} {'|k|<=4':>8} {'peak':>6} {'aniso dB':>9} "
               f"{'dmin':>6} {'worst':>6} {'NN':>6}")
         for r in rows:
             print(f"{r['sampler']:<24} {r['band_0_0.5']:>10.4f} {r['low_k_le_4']:>8.4f} "
                   f"{r['radial_peak']:>6.2f} {r['anisotropy_db']:>9.2f} {r['dmin_mean']:>6.3f} "
                   f"{r['dmin_worst']:>6.3f} {r['nn_mean']:>6.3f}")
-        print(f"white-noise anisotropy floor: {-10 * np.log10(args.seeds):.2f} dB; wrote "
+        print(f"white-noise anisotropy floor: {-10 * np.log10(args.seeds or 10):.2f} dB; wrote "
               f"{out / 'uniform_quality.png'} and .csv")
     else:
         ns = tuple(4 ** k for k in range(3, 8) if 4 ** k <= args.max_n)
-        rows = st.integration_error(out, ns=ns, seeds=args.seeds, progress=not args.quiet)
+        rows = st.integration_error(out, ns=ns, seeds=args.seeds or 10, progress=not args.quiet)
         seen = set()
         for r in rows:
             if (r["sampler"], r["family"]) not in seen:
@@ -256,13 +302,24 @@ def make_parser() -> argparse.ArgumentParser:
                         description="'uniform': spectra, radial power, anisotropy and distances of "
                         "trihex sets against white noise and a direct Lloyd optimization. "
                         "'integration': MSE vs N on step edges, disks and Gaussians against white, "
-                        "jittered, scrambled Sobol and Lloyd.")
-    st.add_argument("what", choices=["uniform", "integration"])
+                        "jittered, scrambled Sobol and Lloyd. 'pixel': Mitsuba renders of the "
+                        "scenes/ with every built-in sampler and trihex against cached references: "
+                        "CSV (scene, sampler, spp, seed, mse, seconds), MSE vs spp, MSE vs time and "
+                        "error spectra, and a bias check of trihex (z-scores).")
+    st.add_argument("what", choices=["uniform", "integration", "pixel"])
     st.add_argument("--out", default="results/study", help="output directory (default results/study)")
     st.add_argument("-n", type=_positive_int, default=4096, help="points (uniform study; default 4096)")
     st.add_argument("--max-n", type=_positive_int, default=16384,
                     help="largest N of the integration study (default 16384)")
-    st.add_argument("--seeds", type=_positive_int, default=10, help="realizations (default 10)")
+    st.add_argument("--seeds", type=_positive_int, default=None,
+                    help="realizations / renders per point (default 10; pixel: 4)")
+    st.add_argument("--scenes", default=None, help="pixel: comma-separated scenes (default all)")
+    st.add_argument("--samplers", default=None, help="pixel: comma-separated samplers (default all)")
+    st.add_argument("--spp", default="1,4,16,64,256", help="pixel: spp list (default 1,4,16,64,256)")
+    st.add_argument("--res", type=_positive_int, default=128, help="pixel: image size (default 128)")
+    st.add_argument("--bias-renders", type=int, default=16,
+                    help="pixel: trihex renders of the bias check (default 16; 0 = off)")
+    st.add_argument("--images", action="store_true", help="pixel: also write 16-spp PNGs")
     st.add_argument("--quiet", action="store_true")
     st.set_defaults(func=cmd_study)
 

@@ -1,0 +1,94 @@
+"""Mitsuba helpers of the studies: variant set-up, scene loading, timed renders."""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: Comparison scenes shipped in ``scenes/`` (name -> what it isolates).
+SCENES = {
+    "aa_checker": "anti-aliasing only (pixel 2D sample; emitting checkerboard)",
+    "direct_area": "direct lighting (pixel + light + BSDF samples; area light)",
+    "env_diffuse": "environment lighting (pixel + envmap warp sample)",
+    "path_box": "path tracing, max_depth 6 (many dimensions)",
+}
+#: Mitsuba's own samplers compared against trihex.
+BUILTIN_SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
+DEFAULT_VARIANT = "llvm_ad_rgb"
+
+
+class RenderError(Exception):
+    """A user-facing rendering set-up error (one line)."""
+
+
+def scenes_dir() -> Path:
+    """``scenes/`` of the checkout (TRIHEX_SCENES overrides)."""
+    env = os.environ.get("TRIHEX_SCENES")
+    return Path(env) if env else Path(__file__).resolve().parent.parent / "scenes"
+
+
+def use_variant(variant: str = DEFAULT_VARIANT):
+    """Activate a Mitsuba variant and register the trihex plugins; returns ``mi``."""
+    try:
+        import mitsuba as mi
+    except ImportError as exc:
+        raise RenderError(f"mitsuba is not installed ({exc}); run 'make setup'") from None
+    if variant.startswith("llvm") and not os.environ.get("DRJIT_LIBLLVM_PATH"):
+        lib = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
+        if not Path(lib).is_file():
+            raise RenderError("variant llvm_ad_rgb needs LLVM 19: apt-get install -y libllvm19, "
+                              f"then export DRJIT_LIBLLVM_PATH={lib} (or use 'make')")
+        os.environ["DRJIT_LIBLLVM_PATH"] = lib
+    try:
+        mi.set_variant(variant)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise RenderError(f"Mitsuba variant '{variant}' is unavailable ({exc}); "
+                          f"valid: {', '.join(mi.variants())}") from None
+    from trihex.sampler import register
+    register()
+    return mi
+
+
+def load_scene(name: str, sampler: str, spp: int, res: int, **params):
+    """Load ``scenes/NAME.xml`` with the sampler type, spp and resolution substituted."""
+    import mitsuba as mi
+    path = scenes_dir() / f"{name}.xml"
+    if not path.is_file():
+        raise RenderError(f"unknown scene '{name}' (no {path}); valid: {', '.join(SCENES)}")
+    return mi.load_file(str(path), sampler=sampler, spp=spp, res=res,
+                        **{k: str(v) for k, v in params.items()})
+
+
+def render(scene, spp: int, seed: int) -> tuple[np.ndarray, float]:
+    """(image (H, W, 3) float64, wall seconds) of one evaluated render."""
+    import drjit as dr
+    import mitsuba as mi
+    t = time.perf_counter()
+    img = mi.render(scene, spp=spp, seed=seed)
+    dr.eval(img)
+    dr.sync_thread()
+    seconds = time.perf_counter() - t
+    return np.array(img, dtype=np.float64)[..., :3], seconds
+
+
+def render_mean(scene, spp: int, seeds, chunk: int = 1024) -> np.ndarray:
+    """Mean image of renders at ``spp`` over seeds, in chunks of at most ``chunk`` spp."""
+    acc, n = 0.0, 0
+    for s in seeds:
+        left = spp
+        k = 0
+        while left > 0:
+            step = min(chunk, left)
+            img, _ = render(scene, step, seed=int(s) * 4099 + k)
+            acc = acc + img * step
+            n += step
+            left -= step
+            k += 1
+    return acc / n
+
+
+def actual_spp(scene) -> int:
+    """Samples per pixel the scene's sampler really uses (after its rounding)."""
+    return int(scene.sensors()[0].sampler().sample_count())

@@ -1,0 +1,237 @@
+"""The Mitsuba 3 sampler plugin ``trihex``: trihex point sets in every 2D decision.
+
+Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
+
+* A **bank** of ``sets`` trihex point sets of exactly ``sample_count`` points each (distinct
+  random placements of the tiling, numpy, built once per (table, spp, sets, seed) and cached
+  in the process) is uploaded as one flat JIT array.
+* ``next_2d`` for lane l = pixel * spp + s and dimension d hashes (render key, pixel, pass,
+  d) with TEA into a set index, a sample permutation seed and a Cranley-Patterson shift,
+  and returns point ``permute_kensler(s)`` of that set shifted modulo 1. Every pixel thus
+  sees a full trihex set in every dimension, decorrelated across pixels and dimensions;
+  the random toroidal shift makes every individual sample exactly uniform (unbiased
+  estimators) whatever the set.
+* ``next_1d`` is a stratified 1D set in the same spirit: (permuted stratum + jitter) / spp.
+* All heavy work is in ``seed()`` / ``set_sample_count()``; ``next_*`` are pure gathers and
+  hashes (no evaluation), seeds are opaque (re-seeding does not recompile), ``clone()``
+  copies the counters and shares the immutable bank.
+
+In scalar variants the renderer seeds once per pixel and calls ``advance()`` per sample, so
+the sample index is the advance counter instead of the lane.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+PLUGIN = "trihex"
+_MAX_BANK_POINTS = 1 << 22          # cap on sets * spp (32 MiB of float32 pairs)
+
+
+@lru_cache(maxsize=8)
+def point_bank(table: str, spp: int, sets: int, seed: int) -> np.ndarray:
+    """(sets, spp, 2) float32 trihex sets in [0,1)^2 (distinct placements; cached)."""
+    from trihex.lut import load_lut
+    from trihex.uniform import sample_uniform
+    lut = load_lut(table)
+    ss = np.random.SeedSequence([seed, spp, 0x7A1E])
+    out = np.empty((sets, spp, 2), np.float32)
+    for i, child in enumerate(ss.spawn(sets)):
+        out[i] = sample_uniform(spp, lut, seed=np.random.default_rng(child))
+    # float32 rounding may map x < 1 to 1.0: keep the half-open square
+    np.minimum(out, np.float32(1.0) - np.float32(2.0 ** -24), out=out)
+    return out
+
+
+def _bank_sets(requested: int, spp: int) -> int:
+    """Largest power of two <= requested that keeps sets * spp within the memory cap."""
+    n = 1 << max(0, int(requested).bit_length() - 1)
+    while n > 1 and n * spp > _MAX_BANK_POINTS:
+        n //= 2
+    return n
+
+
+def _error(message: str) -> RuntimeError:
+    return RuntimeError(f"[{PLUGIN} sampler] {message}")
+
+
+def make_sampler_class(mi, dr):
+    """The sampler class for the active variant of ``mi``."""
+    jit = dr.is_jit_v(mi.Float)
+    to_unit = 2.0 ** -24
+
+    class TrihexSampler(mi.Sampler):
+        """Trihex blue-noise point sets per pixel and dimension (see module docs)."""
+
+        def __init__(self, props: "mi.Properties"):
+            super().__init__(props)
+            for name in props.keys():
+                if name not in ("sample_count", "seed", "table", "sets"):
+                    raise _error(f"unknown property '{name}' (valid: sample_count, seed, "
+                                 "table, sets)")
+            if "sample_count" in props and props.get("sample_count") <= 0:
+                raise _error(f"property 'sample_count' must be >= 1 (got "
+                             f"{props.get('sample_count')})")
+            self.table = str(props.get("table", "blue"))
+            self.requested_sets = int(props.get("sets", 1024))
+            if self.requested_sets < 1:
+                raise _error(f"property 'sets' must be >= 1 (got {self.requested_sets})")
+            self.base_seed = int(props.get("seed", 0))
+            self._check_table()
+            self._bank_key = None
+            self.bank = mi.Float(0) if jit else None
+            self.n_sets = 1
+            self.key = self._opaque(0)
+            self.dim = self._opaque(0)
+            self.epoch = self._opaque(0)
+
+        # -- configuration -------------------------------------------------------------
+        def _check_table(self) -> None:
+            from trihex.tablefile import TableError
+            from trihex.lut import load_lut
+            try:
+                load_lut(self.table)
+            except TableError as exc:
+                raise _error(f"property 'table': {exc}") from None
+
+        @staticmethod
+        def _opaque(value):
+            if not jit:
+                return int(value)
+            v = mi.UInt32(value)
+            dr.make_opaque(v)
+            return v
+
+        def _ensure_bank(self) -> None:
+            spp = self.sample_count()
+            key = (self.table, spp, self.requested_sets, self.base_seed)
+            if key == self._bank_key:
+                return
+            self.n_sets = _bank_sets(self.requested_sets, spp)
+            arr = point_bank(self.table, spp, self.n_sets, self.base_seed)
+            self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
+            self._bank_key = key
+
+        def set_sample_count(self, spp: int) -> None:
+            if spp <= 0:
+                raise _error(f"sample_count must be >= 1 (got {spp})")
+            super().set_sample_count(spp)
+            self._ensure_bank()
+
+        def seed(self, seed=0, wavefront_size: int = 0xFFFFFFFF) -> None:
+            super().seed(seed, wavefront_size)
+            self._ensure_bank()
+            spp = self.sample_count()
+            if jit and self.wavefront_size() % spp and self.wavefront_size() != 1:
+                raise _error(f"wavefront of {self.wavefront_size()} lanes is not a multiple of "
+                             f"sample_count = {spp}: the sampler needs all samples of a pixel "
+                             "in one pass (remove the integrator's 'samples_per_pass')")
+            s = mi.UInt32(seed) if jit else int(seed)
+            self.key = mi.sample_tea_32(mi.UInt32(self.base_seed) if jit else self.base_seed,
+                                        s)[0]
+            if jit:
+                dr.make_opaque(self.key)
+            self.dim = self._opaque(0)
+            self.epoch = self._opaque(0)
+
+        def advance(self) -> None:
+            self.dim = self._opaque(0)
+            self.epoch = self.epoch + 1
+            if jit:
+                dr.make_opaque(self.epoch)
+
+        def schedule_state(self) -> None:
+            if jit:
+                dr.schedule(self.key, self.dim, self.epoch)
+
+        # -- sampling ------------------------------------------------------------------
+        def _lane(self):
+            """(sequence hash, sample index within the pixel's set) of every lane."""
+            spp = self.sample_count()
+            if jit:
+                idx = dr.arange(mi.UInt32, self.wavefront_size())
+                pixel, s = idx // spp, idx % spp
+                seq = mi.sample_tea_32(self.key, pixel * 0x9E3779B1 + self.epoch)[0]
+            else:
+                s = self.epoch % spp
+                seq = mi.sample_tea_32(self.key, self.epoch // spp)[0]
+            d = self.dim
+            self.dim = d + 1
+            h0, h1 = mi.sample_tea_32(seq, d)
+            return h0, h1, s
+
+        def next_2d(self, active=True):
+            spp = self.sample_count()
+            h0, h1, s = self._lane()
+            j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
+            g0, g1 = mi.sample_tea_32(h1, h0)
+            shift_x = mi.Float(g0 >> 8) * to_unit if jit else (g0 >> 8) * to_unit
+            shift_y = mi.Float(g1 >> 8) * to_unit if jit else (g1 >> 8) * to_unit
+            set_id = h0 & (self.n_sets - 1)
+            if jit:
+                p = dr.gather(mi.Point2f, self.bank, set_id * spp + j, active)
+                x, y = p.x + shift_x, p.y + shift_y
+                x = dr.select(x >= 1, x - 1, x)
+                y = dr.select(y >= 1, y - 1, y)
+                return mi.Point2f(x, y)
+            px, py = self.bank[set_id, j]
+            x = (float(px) + shift_x) % 1.0
+            y = (float(py) + shift_y) % 1.0
+            return mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
+
+        def next_1d(self, active=True):
+            spp = self.sample_count()
+            h0, h1, s = self._lane()
+            j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
+            jitter = mi.sample_tea_float32(h0, s + 0x51ED27)
+            u = (mi.Float(j) + jitter) * (1.0 / spp) if jit else (j + jitter) / spp
+            return dr.minimum(u, _BELOW_ONE) if jit else min(u, _BELOW_ONE)
+
+        # -- copies --------------------------------------------------------------------
+        def _props(self) -> "mi.Properties":
+            p = mi.Properties(PLUGIN)
+            p["sample_count"] = self.sample_count()
+            p["seed"] = self.base_seed
+            p["table"] = self.table
+            p["sets"] = self.requested_sets
+            return p
+
+        def fork(self):
+            return TrihexSampler(self._props())
+
+        def clone(self):
+            c = TrihexSampler(self._props())
+            c.bank, c.n_sets, c._bank_key = self.bank, self.n_sets, self._bank_key
+            if not jit:
+                c.key, c.dim, c.epoch = self.key, self.dim, self.epoch
+            if jit and self.wavefront_size() > 0:
+                c.seed(0, self.wavefront_size())     # stores the wavefront size
+                c.key, c.dim, c.epoch = (mi.UInt32(v) for v in (self.key, self.dim, self.epoch))
+            return c
+
+        def to_string(self) -> str:
+            return (f"TrihexSampler[sample_count={self.sample_count()}, table='{self.table}', "
+                    f"sets={self.n_sets}, seed={self.base_seed}]")
+
+    return TrihexSampler
+
+
+_BELOW_ONE = float(np.float32(1.0) - np.float32(2.0 ** -24))
+_registered: set[str] = set()
+
+
+def register(variant: str | None = None) -> None:
+    """Register ``trihex`` with Mitsuba for ``variant`` (default: the active one)."""
+    import drjit as dr
+    import mitsuba as mi
+    if variant is not None:
+        mi.set_variant(variant)
+    active = mi.variant()
+    if active is None:
+        raise RuntimeError("no Mitsuba variant is active: call mi.set_variant(...) first")
+    if active in _registered:
+        return
+    cls = make_sampler_class(mi, dr)
+    mi.register_sampler(PLUGIN, lambda props: cls(props))
+    _registered.add(active)
