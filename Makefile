@@ -43,10 +43,11 @@ test: setup
 
 demo: setup
 	$(WITH_LLVM) $(BIN)/trihex fig2 --out results/fig2
+	$(WITH_LLVM) $(BIN)/trihex study pixel --scenes direct_area --samplers independent,multijitter,trihex \
+	  --spp 4,16,64 --seeds 2 --bias-renders 0 --images --out results/demo
 
 bench: setup
-	$(WITH_LLVM) $(BIN)/trihex bench --density ../shared/envmaps/sunset.exr 2>/dev/null || \
-	  $(WITH_LLVM) $(BIN)/trihex bench
+	$(WITH_LLVM) $(BIN)/trihex bench --render --density scenes/envmaps/sunset.exr
 
 clean:
 	rm -rf results .pytest_cache

@@ -54,3 +54,27 @@ def print_rows(rows: list[dict]) -> None:
     for r in rows:
         print(f"{r['mode']:<34} {r['n']:>9} {r['seconds']:>9.4f} {r['mpts_per_s']:>8.2f} "
               f"{r['numpy_seconds']:>9.4f} {r['speed_vs_numpy']:>7.2f}")
+
+
+def render_overhead(scene: str = "path_box", res: int = 256, spp: int = 64, repeats: int = 3,
+                    samplers=("independent", "trihex")) -> list[dict]:
+    """Render time per sampler (best of ``repeats`` after a warm-up), same run, llvm_ad_rgb."""
+    from trihex import render as rd
+    rd.use_variant()
+    scenes = {s: rd.load_scene(scene, s, spp, res) for s in samplers}
+    for s, sc in scenes.items():
+        rd.render(sc, spp, seed=0)                # compile + trihex bank
+    best = {s: np.inf for s in samplers}
+    for k in range(repeats):                      # interleaved: drift hits both alike
+        for s, sc in scenes.items():
+            best[s] = min(best[s], rd.render(sc, spp, seed=1 + k)[1])
+    base = best[samplers[0]]
+    return [{"scene": scene, "res": res, "spp": spp, "sampler": s, "seconds": best[s],
+             "time_vs_independent": best[s] / base} for s in samplers]
+
+
+def print_render_rows(rows: list[dict]) -> None:
+    print(f"{'render (llvm_ad_rgb, best of 3)':<34} {'sampler':>12} {'seconds':>9} {'x indep.':>9}")
+    for r in rows:
+        label = f"{r['scene']} {r['res']}^2 {r['spp']} spp"
+        print(f"{label:<34} {r['sampler']:>12} {r['seconds']:>9.3f} {r['time_vs_independent']:>9.3f}")

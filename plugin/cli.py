@@ -145,6 +145,13 @@ def cmd_bench(args) -> None:
     if csv_out:
         keys = list(rows[0])
         save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
+    if args.render:
+        from trihex.bench import print_render_rows, render_overhead
+        from trihex.render import RenderError
+        try:
+            print_render_rows(render_overhead(repeats=args.repeats))
+        except RenderError as exc:
+            raise CLIError(str(exc)) from None
 
 
 def _output_dir(path: str) -> Path:
@@ -334,6 +341,9 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--table", default=None)
     b.add_argument("--density", default=None, help="density image for the adaptive rows")
     b.add_argument("--csv", default=None)
+    b.add_argument("--render", action="store_true",
+                   help="also time a 256^2, 64 spp path-traced render with trihex against "
+                   "Mitsuba's independent sampler (llvm_ad_rgb)")
     b.set_defaults(func=cmd_bench)
 
     sub.add_parser("build", help="build tables (offline builder; see 'trihex build --help')",

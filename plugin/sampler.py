@@ -3,13 +3,16 @@
 Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
 
 * A **bank** of ``sets`` trihex point sets of exactly ``sample_count`` points each (distinct
-  random placements of the tiling, numpy, built once per (table, spp, sets, seed) and cached
-  in the process) is uploaded as one flat JIT array.
+  random placements of the tiling, built once per configuration in ``seed()`` and cached
+  in the process) is uploaded as one flat JIT array. By default (``projections =
+  'stratified'``) each set's coordinates are replaced by their rank midpoints, so both 1D
+  projections are stratified like multijitter's while the 2D arrangement is kept; sets are
+  picked among several placements for a low toroidal edge energy (see ``point_bank``).
 * ``next_2d`` for lane l = pixel * spp + s and dimension d hashes (render key, pixel, pass,
   d) with TEA into a set index, a sample permutation seed and a Cranley-Patterson shift,
   and returns point ``permute_kensler(s)`` of that set shifted modulo 1. Every pixel thus
-  sees a full trihex set in every dimension, decorrelated across pixels and dimensions;
-  the random toroidal shift makes every individual sample exactly uniform (unbiased
+  sees a full set in every dimension, decorrelated across pixels and dimensions; the
+  uniform toroidal shift makes every individual sample exactly uniform (unbiased
   estimators) whatever the set.
 * ``next_1d`` is a stratified 1D set in the same spirit: (permuted stratum + jitter) / spp.
 * All heavy work is in ``seed()`` / ``set_sample_count()``; ``next_*`` are pure gathers and
@@ -26,22 +29,74 @@ from functools import lru_cache
 import numpy as np
 
 PLUGIN = "trihex"
+PROJECTIONS = ("stratified", "trihex")
 _MAX_BANK_POINTS = 1 << 22          # cap on sets * spp (32 MiB of float32 pairs)
 
 
+def toroidal_energy(points: np.ndarray, k_max: int) -> np.ndarray:
+    """sum_{0<|k|<=k_max} |S(k)|^2 / (N^2 |k|^3) of point sets (C, N, 2) on the unit torus.
+
+    Under a uniform random toroidal shift, the variance of the N-point mean of f is
+    sum_{k != 0} |f_k|^2 |S(k)|^2 / N^2 with S(k) = sum_j exp(2 pi i k.x_j); |k|^-3 is the
+    orientation-averaged power of a straight edge, so this is the expected squared error
+    on edge integrands up to a constant. S over the half-plane kx >= 0 is one batched
+    product of the per-point powers exp(2 pi i x)^kx and exp(2 pi i y)^ky.
+    """
+    kx = np.arange(0, k_max + 1)
+    ky = np.arange(-k_max, k_max + 1)
+    ex = np.exp(2j * np.pi * points[..., 0, None] * kx)                          # (C, N, K+1)
+    ey = np.exp(2j * np.pi * points[..., 1, None] * ky)                          # (C, N, 2K+1)
+    s = np.abs(np.einsum("cnk,cnl->ckl", ex, ey)) ** 2
+    k2 = kx[:, None] ** 2 + ky[None, :] ** 2
+    half = (kx[:, None] > 0) | ((kx[:, None] == 0) & (ky[None, :] > 0))
+    w = np.where(half & (k2 <= k_max ** 2), np.maximum(k2, 1) ** -1.5, 0.0)
+    return (s * w).sum(axis=(1, 2)) / points.shape[1] ** 2
+
+
 @lru_cache(maxsize=8)
-def point_bank(table: str, spp: int, sets: int, seed: int) -> np.ndarray:
-    """(sets, spp, 2) float32 trihex sets in [0,1)^2 (distinct placements; cached)."""
+def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "stratified"
+               ) -> np.ndarray:
+    """(sets, spp, 2) float32 trihex sets in [0,1)^2 (distinct placements; cached).
+
+    ``projections='stratified'`` replaces each coordinate by its rank midpoint
+    ((rank + 1/2) / spp): both 1D projections become stratified like multijitter's while
+    the 2D arrangement (the order along each axis) is kept; 'trihex' keeps the raw sets.
+    The sampler wraps every set around the unit torus (Cranley-Patterson shift), where
+    the cut edges of a planar patch meet: of ``candidates(spp)`` x sets placements, the
+    sets with the lowest toroidal edge energy are kept.
+    """
     from trihex.lut import load_lut
     from trihex.uniform import sample_uniform
     lut = load_lut(table)
     ss = np.random.SeedSequence([seed, spp, 0x7A1E])
-    out = np.empty((sets, spp, 2), np.float32)
-    for i, child in enumerate(ss.spawn(sets)):
-        out[i] = sample_uniform(spp, lut, seed=np.random.default_rng(child))
+    factor = candidates(spp)
+    cand = np.empty((sets * factor, spp, 2), np.float64)
+    for i, child in enumerate(ss.spawn(sets * factor)):
+        cand[i] = sample_uniform(spp, lut, seed=np.random.default_rng(child))
+    if projections == "stratified":
+        cand = latinize(cand)
+    if factor > 1:
+        k_max = int(min(16, max(2, 2 * np.sqrt(spp))))
+        batch = max(1, (1 << 21) // (spp * 3 * k_max))
+        energy = np.concatenate([toroidal_energy(cand[i:i + batch], k_max)
+                                 for i in range(0, len(cand), batch)])
+        cand = cand[np.sort(np.argsort(energy, kind="stable")[:sets])]
+    out = cand.astype(np.float32)
     # float32 rounding may map x < 1 to 1.0: keep the half-open square
     np.minimum(out, np.float32(1.0) - np.float32(2.0 ** -24), out=out)
     return out
+
+
+def latinize(points: np.ndarray) -> np.ndarray:
+    """Stratify both 1D projections: coordinate -> (its rank + 1/2) / N, per set and axis."""
+    n = points.shape[1]
+    ranks = np.argsort(np.argsort(points, axis=1, kind="stable"), axis=1, kind="stable")
+    return (ranks + 0.5) / n
+
+
+def candidates(spp: int) -> int:
+    """Placements drawn per kept set (toroidal selection; 1 = none)."""
+    return 1 if spp < 2 else 8 if spp <= 256 else 2 if spp <= 1024 else 1
 
 
 def _bank_sets(requested: int, spp: int) -> int:
@@ -67,16 +122,20 @@ def make_sampler_class(mi, dr):
         def __init__(self, props: "mi.Properties"):
             super().__init__(props)
             for name in props.keys():
-                if name not in ("sample_count", "seed", "table", "sets"):
+                if name not in ("sample_count", "seed", "table", "sets", "projections"):
                     raise _error(f"unknown property '{name}' (valid: sample_count, seed, "
-                                 "table, sets)")
+                                 "table, sets, projections)")
             if "sample_count" in props and props.get("sample_count") <= 0:
                 raise _error(f"property 'sample_count' must be >= 1 (got "
                              f"{props.get('sample_count')})")
             self.table = str(props.get("table", "blue"))
-            self.requested_sets = int(props.get("sets", 1024))
+            self.requested_sets = int(props.get("sets", 256))
             if self.requested_sets < 1:
                 raise _error(f"property 'sets' must be >= 1 (got {self.requested_sets})")
+            self.projections = str(props.get("projections", "stratified"))
+            if self.projections not in PROJECTIONS:
+                raise _error(f"property 'projections' must be one of {', '.join(PROJECTIONS)} "
+                             f"(got '{self.projections}')")
             self.base_seed = int(props.get("seed", 0))
             self._check_table()
             self._bank_key = None
@@ -105,11 +164,11 @@ def make_sampler_class(mi, dr):
 
         def _ensure_bank(self) -> None:
             spp = self.sample_count()
-            key = (self.table, spp, self.requested_sets, self.base_seed)
+            key = (self.table, spp, self.requested_sets, self.base_seed, self.projections)
             if key == self._bank_key:
                 return
             self.n_sets = _bank_sets(self.requested_sets, spp)
-            arr = point_bank(self.table, spp, self.n_sets, self.base_seed)
+            arr = point_bank(self.table, spp, self.n_sets, self.base_seed, self.projections)
             self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
             self._bank_key = key
 
@@ -147,25 +206,24 @@ def make_sampler_class(mi, dr):
 
         # -- sampling ------------------------------------------------------------------
         def _lane(self):
-            """(sequence hash, sample index within the pixel's set) of every lane."""
+            """(two hashes of (render key, pixel, pass, dimension), sample index) per lane."""
             spp = self.sample_count()
             if jit:
                 idx = dr.arange(mi.UInt32, self.wavefront_size())
                 pixel, s = idx // spp, idx % spp
-                seq = mi.sample_tea_32(self.key, pixel * 0x9E3779B1 + self.epoch)[0]
+                epoch = self.epoch
             else:
-                s = self.epoch % spp
-                seq = mi.sample_tea_32(self.key, self.epoch // spp)[0]
+                s, pixel, epoch = self.epoch % spp, 0, (self.epoch // spp) & 0xFFFF
             d = self.dim
             self.dim = d + 1
-            h0, h1 = mi.sample_tea_32(seq, d)
+            h0, h1 = mi.sample_tea_32(pixel + self.key, d + epoch * 0x10000)
             return h0, h1, s
 
         def next_2d(self, active=True):
             spp = self.sample_count()
             h0, h1, s = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
-            g0, g1 = mi.sample_tea_32(h1, h0)
+            g0, g1 = mi.sample_tea_32(h1, h0, 2)
             shift_x = mi.Float(g0 >> 8) * to_unit if jit else (g0 >> 8) * to_unit
             shift_y = mi.Float(g1 >> 8) * to_unit if jit else (g1 >> 8) * to_unit
             set_id = h0 & (self.n_sets - 1)
@@ -184,7 +242,7 @@ def make_sampler_class(mi, dr):
             spp = self.sample_count()
             h0, h1, s = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
-            jitter = mi.sample_tea_float32(h0, s + 0x51ED27)
+            jitter = mi.sample_tea_float32(h0, s + 0x51ED27, 2)
             u = (mi.Float(j) + jitter) * (1.0 / spp) if jit else (j + jitter) / spp
             return dr.minimum(u, _BELOW_ONE) if jit else min(u, _BELOW_ONE)
 
@@ -195,6 +253,7 @@ def make_sampler_class(mi, dr):
             p["seed"] = self.base_seed
             p["table"] = self.table
             p["sets"] = self.requested_sets
+            p["projections"] = self.projections
             return p
 
         def fork(self):
@@ -212,7 +271,8 @@ def make_sampler_class(mi, dr):
 
         def to_string(self) -> str:
             return (f"TrihexSampler[sample_count={self.sample_count()}, table='{self.table}', "
-                    f"sets={self.n_sets}, seed={self.base_seed}]")
+                    f"sets={self.n_sets}, projections='{self.projections}', "
+                    f"seed={self.base_seed}]")
 
     return TrihexSampler
 
