@@ -35,10 +35,23 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                          "rank-<=r children of large patches sit at centroid + offset[parent type, "
                          "slot, r]; each Lloyd step (exact Voronoi centroids) moves every offset by "
                          "the mean proposal over its occurrences (~6.6 min on 2 cores).")
-    lut.add_argument("--out", default="tables/blue.npz", help="default tables/blue.npz")
+    lut.add_argument("--out", default=None,
+                     help="default tables/blue-type.npz (type), tables/blue-full.npz (full), "
+                     "tables/blue.npz (compressed: the committed default)")
     lut.add_argument("--target", default="blue", choices=["blue"], help="target spectrum (default blue)")
-    lut.add_argument("--states", default="type", choices=["type"],
-                     help="what the offsets are keyed by (default type)")
+    lut.add_argument("--states", default="type", choices=["type", "full", "compressed"],
+                     help="what the offsets are keyed by: 'type' (407 x 37 x 36, tied Lloyd; "
+                     "default), 'full' (structural states, per-state Lloyd on ring patches "
+                     "over the type table --base), 'compressed' (the --rows most frequent "
+                     "states of a full table --from, others mapped to their nearest kept row)")
+    lut.add_argument("--base", default="blue-type",
+                     help="full: the type-keyed table the states refine (default blue)")
+    lut.add_argument("--top", type=int, default=None,
+                     help="full: optimize only the TOP most frequent states (default: all)")
+    lut.add_argument("--from", dest="source", default="tables/blue-full.npz",
+                     help="compressed: the full state-keyed table (default tables/blue-full.npz)")
+    lut.add_argument("--rows", type=int, default=6000,
+                     help="compressed: state rows kept (default 6000; ~2.6 KB each)")
     lut.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
     lut.add_argument("--patches", type=int, default=6, help="patches per rank column (default 6)")
     lut.add_argument("--iterations", type=int, default=15, help="Lloyd iterations (default 15)")
@@ -64,6 +77,9 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
     args = make_parser(prog).parse_args(argv)
+    if args.out is None:
+        args.out = {"type": "tables/blue-type.npz", "full": "tables/blue-full.npz",
+                    "compressed": "tables/blue.npz"}[args.states]
     out = Path(args.out)
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir() or not os.access(parent, os.W_OK):
@@ -72,7 +88,7 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
         return 2
     ints = {k: v for k, v in vars(args).items()
             if k in ("solutions", "rank_roots", "rank_level", "patches", "iterations", "min_core",
-                     "workers") and v is not None}
+                     "workers", "top", "rows") and v is not None}
     bad = [k for k, v in ints.items() if v < 1]
     if getattr(args, "smooth", 0.0) < 0:
         bad.append("smooth")
@@ -93,12 +109,20 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
     else:
         from trihex.tablefile import TableError
         from trihex_builder.lut import build_lut
+        from trihex_builder.state_lut import build_state_lut, compress_lut
         try:
-            report = build_lut(out, tiling=args.tiling, seed=args.seed, patches=args.patches,
-                               iterations=args.iterations, min_core=args.min_core, workers=workers,
-                               dtype=args.dtype, progress=not args.quiet,
-                               smooth=args.smooth)
-        except TableError as exc:
+            if args.states == "full":
+                report = build_state_lut(out, tiling=args.tiling, base=args.base, top=args.top,
+                                         workers=workers, dtype=args.dtype,
+                                         progress=not args.quiet)
+            elif args.states == "compressed":
+                report = compress_lut(args.source, out, rows=args.rows, dtype=args.dtype)
+            else:
+                report = build_lut(out, tiling=args.tiling, seed=args.seed, patches=args.patches,
+                                   iterations=args.iterations, min_core=args.min_core,
+                                   workers=workers, dtype=args.dtype, progress=not args.quiet,
+                                   smooth=args.smooth)
+        except (TableError, ValueError) as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             return 2
     print(json.dumps(report, indent=1))

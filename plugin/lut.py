@@ -29,20 +29,25 @@ class Lut:
     root_state: np.ndarray | None       # (n_root_types,) state of each root type
     tiling: Tiling
     meta: dict
+    row_type: np.ndarray | None = None  # (K,) tile type of each row, when known
 
     def position_table(self, rules) -> tuple[np.ndarray, bool]:
         """(table (K, 36, 36) complex per (row, column, slot <= 35), folded).
 
         Rows are the offset rows, laid out by column so one parent reads 36 contiguous
-        values. For a type-keyed table (rows = types) the child positions are folded in
-        (folded = True: one gather per parent); otherwise the caller adds them per type.
+        values. When every row belongs to one tile type (type-keyed tables, and state-keyed
+        ones with ``row_type``) the child positions are folded in (folded = True: one gather
+        per parent); otherwise the caller adds them per type.
         """
         cache = self.__dict__.setdefault("_cache", {})
         if "table" not in cache:
             by_col = np.ascontiguousarray(self.offsets[:, :COLUMNS, :].transpose(0, 2, 1))
-            if self.state_trans is None and np.array_equal(self.key_of_state,
-                                                           np.arange(rules.n_types)):
-                by_col = by_col + rules.child_position[:, None, :COLUMNS]
+            row_type = self.row_type
+            if row_type is None and self.state_trans is None and np.array_equal(
+                    self.key_of_state, np.arange(rules.n_types)):
+                row_type = np.arange(rules.n_types)
+            if row_type is not None:
+                by_col += rules.child_position[row_type][:, None, :COLUMNS]
                 cache["folded"] = True
             else:
                 cache["folded"] = False
@@ -62,6 +67,16 @@ def raw_lut(tiling: Tiling) -> Lut:
                tiling=tiling, meta={"target": "centroids", "keying": "none"})
 
 
+def unpack_offsets(packed: np.ndarray) -> np.ndarray:
+    """(K, 666, ...) entries slot <= r, column-major -> (K, 37, 36, ...), zeros elsewhere."""
+    out = np.zeros((packed.shape[0], 37, COLUMNS) + packed.shape[2:], packed.dtype)
+    start = 0
+    for r in range(COLUMNS):
+        out[:, :r + 1, r] = packed[:, start:start + r + 1]
+        start += r + 1
+    return out
+
+
 @lru_cache(maxsize=8)
 def _load(path: str, mtime: float) -> Lut:
     arrays, meta = load_table(path, kind="lut")
@@ -71,13 +86,22 @@ def _load(path: str, mtime: float) -> Lut:
                          f"(checksum {str(meta.get('tiling_checksum'))[:12]}); rebuild it with "
                          "'trihex build --lut'")
     try:
-        off = arrays["offsets"].astype(np.float64)
+        if "offsets_packed" in arrays:          # state-keyed tables store slot <= r only
+            off = unpack_offsets(arrays["offsets_packed"])
+        else:
+            off = arrays["offsets"]
+        off = off.astype(np.float64)
         offsets = off[..., 0] + 1j * off[..., 1]
         trans = arrays.get("state_trans")
-        return Lut(offsets=offsets, key_of_state=arrays["key_of_state"].astype(np.int64),
+        key = arrays["key_of_state"].astype(np.int64)
+        row_type = None
+        if "state_type" in arrays:                 # rows of state-keyed tables keep one type
+            row_type = np.zeros(len(offsets), np.int64)
+            row_type[key] = arrays["state_type"]
+        return Lut(offsets=offsets, key_of_state=key,
                    state_trans=None if trans is None else trans.astype(np.int64),
                    root_state=None if trans is None else arrays["root_state"].astype(np.int64),
-                   tiling=tiling, meta=meta)
+                   tiling=tiling, meta=meta, row_type=row_type)
     except KeyError as exc:
         raise TableError(f"table file {path} lacks the array {exc}; rebuild it") from None
 

@@ -18,12 +18,18 @@ def _tri_moments(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np.ndarra
     return area, area * (p + q + r) / 3.0
 
 
-def voronoi_centroids(z: np.ndarray) -> np.ndarray:
-    """Centroids of the Voronoi cells of complex points z (meaningless for unbounded cells)."""
+def delaunay(z: np.ndarray) -> np.ndarray:
+    """Delaunay triangles (T, 3) of complex points z, each oriented counter-clockwise."""
     tri = Delaunay(np.stack([z.real, z.imag], axis=-1)).simplices.copy()
     a, b, c = z[tri[:, 0]], z[tri[:, 1]], z[tri[:, 2]]
-    cw = ((b - a).conjugate() * (c - a)).imag < 0          # orient every triangle CCW
+    cw = ((b - a).conjugate() * (c - a)).imag < 0
     tri[cw, 1], tri[cw, 2] = tri[cw, 2], tri[cw, 1].copy()
+    return tri
+
+
+def cell_centroids(z: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Voronoi cell centroids of z from CCW triangles ``tri`` (a Delaunay triangulation of
+    z, or of nearby positions when the points moved a little)."""
     a, b, c = z[tri[:, 0]], z[tri[:, 1]], z[tri[:, 2]]
     bb, cc = b - a, c - a
     d = 2.0 * (bb.conjugate() * cc).imag
@@ -44,6 +50,11 @@ def voronoi_centroids(z: np.ndarray) -> np.ndarray:
                 + 1j * np.bincount(tri[:, i], weights=mo.imag, minlength=n))
     with np.errstate(invalid="ignore", divide="ignore"):
         return mom / area
+
+
+def voronoi_centroids(z: np.ndarray) -> np.ndarray:
+    """Centroids of the Voronoi cells of complex points z (meaningless for unbounded cells)."""
+    return cell_centroids(z, delaunay(z))
 
 
 def lloyd(z: np.ndarray, fixed: np.ndarray, iterations: int = 15) -> np.ndarray:

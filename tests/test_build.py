@@ -53,7 +53,7 @@ def test04_lut_for_another_tiling_is_refused(tmp_path):
     from trihex.lut import load_lut
     from trihex.tablefile import TableError, load_table, save_table
     from trihex.tiling import resolve_table
-    arrays, meta = load_table(resolve_table("blue"))
+    arrays, meta = load_table(resolve_table("blue-type"))
     meta["tiling_checksum"] = "0" * 64
     meta.pop("checksum")
     save_table(tmp_path / "other.npz", arrays, meta)

@@ -59,7 +59,7 @@ def test02_pixel_histograms_stratified_like_multijitter():
     mi.set_variant("llvm_ad_rgb")
     register()
     spp, pixels = 64, 512
-    var = {}
+    var, strata = {}, {}
     for name in ("independent", "multijitter", "trihex"):
         s = mi.load_dict({"type": name, "sample_count": spp})
         s.set_samples_per_wavefront(spp) if name != "trihex" else None
@@ -68,9 +68,14 @@ def test02_pixel_histograms_stratified_like_multijitter():
         cell = np.floor(p[..., 0] * 8).astype(int) * 8 + np.floor(p[..., 1] * 8).astype(int)
         counts = np.stack([np.bincount(c, minlength=64) for c in cell])
         var[name] = counts.var()
+        # 1D projections: distinct 1/spp strata (up to the toroidal shift of the strata)
+        x = np.sort(p[..., 0], axis=1)
+        gaps = np.diff(np.concatenate([x, x[:, :1] + 1], axis=1), axis=1)
+        strata[name] = np.abs(gaps - 1 / spp).max()
     assert var["multijitter"] < 0.05
     assert var["independent"] > 0.8
     assert var["trihex"] < 0.35 * var["independent"]
+    assert strata["trihex"] < 1e-5            # exactly one x per shifted 1/spp stratum
 
 
 @llvm_only

@@ -56,13 +56,13 @@ def test06_bad_n():
 def test07_state_propagation_matches_type_keys():
     """An automaton whose states are the types themselves reproduces the type-keyed sets."""
     from trihex.lut import Lut
-    blue = load_lut()
+    blue = load_lut("blue-type")
     rules = blue.tiling.irregular
     as_states = Lut(offsets=blue.offsets, key_of_state=blue.key_of_state,
                     state_trans=rules.child_type, root_state=rules.root_types,
                     tiling=blue.tiling, meta={})
     for n in (500, 4096):
         for seed in (0, 3):
-            assert np.array_equal(sample(n, seed=seed, table=as_states), sample(n, seed=seed))
+            assert np.array_equal(sample(n, seed=seed, table=as_states), sample(n, seed=seed, table=blue))
             assert np.array_equal(sample(n, seed=seed, table=as_states, density=lambda xy: xy[:, 0]),
-                                  sample(n, seed=seed, density=lambda xy: xy[:, 0]))
+                                  sample(n, seed=seed, table=blue, density=lambda xy: xy[:, 0]))

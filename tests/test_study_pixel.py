@@ -1,0 +1,41 @@
+"""``trihex study pixel``: a tiny real run, and one-line errors for bad input."""
+import csv
+import json
+import os
+
+import pytest
+
+from test_cli import _one_line_error, run
+
+llvm_only = pytest.mark.skipif(not os.environ.get("DRJIT_LIBLLVM_PATH"),
+                               reason="needs LLVM 19: run through `make test`")
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--scenes", "teapot"], "unknown scene"),
+    (["--samplers", "sobol"], "unknown sampler"),
+    (["--spp", "4,x"], "--spp"),
+    (["--spp", "0"], "--spp"),
+])
+def test01_bad_arguments(tmp_path, args, message):
+    res = run("study", "pixel", *args, "--out", str(tmp_path / "o"))
+    _one_line_error(res)
+    assert message in res.stderr
+
+
+@llvm_only
+def test02_tiny_study_writes_csv_chart_and_bias(tmp_path):
+    out = tmp_path / "o"
+    res = run("study", "pixel", "--scenes", "aa_checker", "--samplers", "independent,trihex",
+              "--spp", "4,16", "--seeds", "2", "--res", "16", "--bias-renders", "4", "--quiet",
+              "--out", str(out))
+    assert res.returncode == 0, res.stderr[-3000:]
+    rows = list(csv.DictReader(open(out / "pixel.csv")))
+    assert {r["sampler"] for r in rows} == {"independent", "trihex"} and len(rows) == 8
+    assert all(float(r["mse"]) > 0 and float(r["seconds"]) > 0 for r in rows)
+    assert (out / "pixel_study.png").stat().st_size > 10_000
+    assert list((out / "reference").glob("aa_checker_16_*.exr"))
+    bias = json.loads((out / "pixel_summary.json").read_text())["bias"]["aa_checker"]
+    assert abs(bias["z_image"]) < 5
+    mse = {(r["sampler"], r["spp"]): float(r["mse"]) for r in rows if r["seed"] == "0"}
+    assert mse[("trihex", "16")] < mse[("independent", "16")]
