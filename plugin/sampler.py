@@ -223,7 +223,7 @@ def make_sampler_class(mi, dr):
             spp = self.sample_count()
             h0, h1, s = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
-            g0, g1 = mi.sample_tea_32(h1, h0, 2)
+            g0, g1 = mi.sample_tea_32(h1, h0)
             shift_x = mi.Float(g0 >> 8) * to_unit if jit else (g0 >> 8) * to_unit
             shift_y = mi.Float(g1 >> 8) * to_unit if jit else (g1 >> 8) * to_unit
             set_id = h0 & (self.n_sets - 1)
@@ -242,7 +242,7 @@ def make_sampler_class(mi, dr):
             spp = self.sample_count()
             h0, h1, s = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
-            jitter = mi.sample_tea_float32(h0, s + 0x51ED27, 2)
+            jitter = mi.sample_tea_float32(h0, s + 0x51ED27)
             u = (mi.Float(j) + jitter) * (1.0 / spp) if jit else (j + jitter) / spp
             return dr.minimum(u, _BELOW_ONE) if jit else min(u, _BELOW_ONE)
 

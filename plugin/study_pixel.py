@@ -1,7 +1,9 @@
 """``trihex study pixel``: render error of trihex against Mitsuba's samplers.
 
 Every scene is rendered with each sampler at each spp over K seeds against a cached
-high-spp reference (ldsampler, averaged over chunks); the CSV has one row per render
+high-spp reference (multijitter, averaged over 1024-spp chunks with distinct seeds; not
+ldsampler, whose path-traced mean is biased in Mitsuba 3.9.1: path_box at 1024 spp
+0.171868 +- 0.000007 against independent's 0.172373 +- 0.000056); the CSV has one row per render
 (scene, sampler, spp, seed, mse, seconds). Render seeds are spaced by 2^24 so that the
 built-in samplers' per-pixel hashes (TEA(key, spp * pixel + seed)) never repeat across
 seeds. Charts: MSE vs spp, MSE vs wall time, and the radially averaged power spectrum of
@@ -23,8 +25,9 @@ from trihex import render as rd  # noqa: E402
 
 SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler", "trihex")
 SEED_STRIDE = 1 << 24
+REFERENCE_SAMPLER = "multijitter"
 REFERENCE_SPP = {"aa_checker": 16384}
-REFERENCE_SPP_DEFAULT = 4096
+REFERENCE_SPP_DEFAULT = 8192
 COLORS = {"independent": "0.55", "stratified": "tab:olive", "multijitter": "tab:blue",
           "orthogonal": "tab:purple", "ldsampler": "tab:green", "trihex": "tab:red"}
 
@@ -43,13 +46,13 @@ def write_exr(path: Path, img: np.ndarray) -> None:
 
 
 def reference(out: Path, scene_name: str, res: int, progress: bool = True) -> np.ndarray:
-    """Cached converged image of a scene (ldsampler, chunks of 1024 spp, distinct seeds)."""
+    """Cached converged image of a scene (multijitter, 1024-spp chunks, distinct seeds)."""
     spp = REFERENCE_SPP.get(scene_name, REFERENCE_SPP_DEFAULT)
-    path = out / "reference" / f"{scene_name}_{res}_{spp}spp.exr"
+    path = out / "reference" / f"{scene_name}_{res}_{REFERENCE_SAMPLER}_{spp}spp.exr"
     if path.is_file():
         return read_exr(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    scene = rd.load_scene(scene_name, "ldsampler", 1024, res)
+    scene = rd.load_scene(scene_name, REFERENCE_SAMPLER, 1024, res)
     chunks = spp // 1024
     acc = 0.0
     for k in tqdm(range(chunks), desc=f"reference {scene_name}", disable=not progress,
