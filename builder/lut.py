@@ -12,14 +12,11 @@ d_min/d_hex 0.35 at N = 4096; tied: 0.019 and 0.50). Offsets are in child-level 
 from __future__ import annotations
 
 import hashlib
-import multiprocessing as mp
-import os
 import shutil
 import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from trihex import hexlattice as hx
 from trihex.lut import COLUMNS
@@ -27,6 +24,7 @@ from trihex.tablefile import save_table
 from trihex.tiling import load_tiling, resolve_table
 from trihex_builder import __version__
 from trihex_builder.lloyd import voronoi_centroids
+from trihex_builder.parts import parts_dir, run_columns
 
 MAX_PATCHES = 8
 PARENT_SPACING = float(np.sqrt(3 * hx.LAMBDA * hx.CELL_AREA))   # child units
@@ -75,7 +73,7 @@ def _column_job(args):
                       + 1j * np.bincount(keys[m], weights=step[m].imag, minlength=n_keys))
         offsets += np.where(count > 0, total / np.maximum(count, 1), 0)
     shape = (rules.n_types, hx.LAMBDA)
-    return r, offsets.reshape(shape), count.reshape(shape)
+    return r, {"offsets": offsets.reshape(shape), "count": count.reshape(shape)}
 
 
 def smooth_columns(offsets: np.ndarray, valid: np.ndarray, sigma: float) -> np.ndarray:
@@ -114,25 +112,11 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
     # Resumable: each finished column is kept under <out>.parts/ until the table is written.
     fingerprint = hashlib.sha256(repr((til.meta["checksum"], seed, patches, level, core, min_core,
                                        iterations, __version__)).encode()).hexdigest()[:16]
-    parts = Path(out).parent / f".{Path(out).name}.parts"
-    parts.mkdir(exist_ok=True)
-    todo = []
-    for job in jobs:
-        part = parts / f"{fingerprint}-r{job[1]:02d}.npz"
-        if part.is_file():
-            with np.load(part) as f:
-                offsets[:, :, job[1]], covered[:, :, job[1]] = f["offsets"], f["count"]
-        else:
-            todo.append(job)
-    with mp.get_context("fork").Pool(workers) as pool:
-        for r, off, count in tqdm(pool.imap_unordered(_column_job, todo[::-1]), total=COLUMNS,
-                                  initial=COLUMNS - len(todo), desc="lut columns",
-                                  disable=not progress, leave=False):
-            offsets[:, :, r] = off
-            covered[:, :, r] = count
-            tmp = parts / f".{fingerprint}-r{r:02d}.tmp.npz"
-            np.savez(tmp, offsets=off, count=count)
-            os.replace(tmp, parts / f"{fingerprint}-r{r:02d}.npz")
+    parts = parts_dir(out)
+    results = run_columns({job[1]: job for job in jobs}, _column_job, parts, fingerprint,
+                          workers, "lut columns", progress)
+    for r, res in results.items():
+        offsets[:, :, r], covered[:, :, r] = res["offsets"], res["count"]
     used = np.arange(hx.LAMBDA)[None, :, None] <= np.arange(COLUMNS)[None, None, :]
     missing = int(((covered == 0) & used).sum())
     if smooth > 0:

@@ -17,8 +17,6 @@ the entries the runtime reads (slot <= r: 666 of 37 x 36) in float16.
 from __future__ import annotations
 
 import hashlib
-import multiprocessing as mp
-import os
 import shutil
 import time
 from pathlib import Path
@@ -33,6 +31,7 @@ from trihex.tablefile import load_table, save_table
 from trihex.tiling import load_tiling, resolve_table
 from trihex.voronoi import cell_centroids, delaunay
 from trihex_builder import __version__
+from trihex_builder.parts import parts_dir, run_columns
 from trihex_builder.states import closure
 
 PARENT_SPACING = float(np.sqrt(3 * hx.LAMBDA * hx.CELL_AREA))   # child units
@@ -127,7 +126,7 @@ def _relax_column(r: int) -> tuple[int, np.ndarray, float]:
         disp = (zz - z0)[free].reshape(-1, k)                             # centre rows, slot order
         out[s_lo:s_hi] = disp
         moved.append(np.abs(disp).mean())
-    return r, out, float(np.mean(moved)) / sp
+    return r, {"delta": out, "move": np.float64(np.mean(moved) / sp)}
 
 
 def build_state_lut(out: str | Path, tiling: str | Path | None = None, base: str = "blue-type",
@@ -167,25 +166,12 @@ def build_state_lut(out: str | Path, tiling: str | Path | None = None, base: str
     fingerprint = hashlib.sha256(repr((til.meta["checksum"], base_lut.meta.get("checksum"), top,
                                        iterations, retriangulate, __version__)).encode()
                                  ).hexdigest()[:16]
-    parts = Path(out).parent / f".{Path(out).name}.parts"
-    parts.mkdir(exist_ok=True)
-    todo, moves = [], {}
-    for r in range(COLUMNS):
-        part = parts / f"{fingerprint}-r{r:02d}.npz"
-        if part.is_file():
-            with np.load(part) as f:
-                delta[:, :r + 1, r], moves[r] = f["delta"], float(f["move"])
-        else:
-            todo.append(r)
-    with mp.get_context("fork").Pool(workers) as pool:
-        for r, d, move in tqdm(pool.imap_unordered(_relax_column, todo[::-1]), total=COLUMNS,
-                               initial=COLUMNS - len(todo), desc="state columns",
-                               disable=not progress, leave=False):
-            delta[:, :r + 1, r] = d
-            moves[r] = move
-            tmp = parts / f".{fingerprint}-r{r:02d}.tmp.npz"
-            np.savez(tmp, delta=d, move=move)
-            os.replace(tmp, parts / f"{fingerprint}-r{r:02d}.npz")
+    parts = parts_dir(out)
+    results = run_columns({r: r for r in range(COLUMNS)}, _relax_column, parts, fingerprint,
+                          workers, "state columns", progress)
+    moves = {}
+    for r, res in results.items():
+        delta[:, :r + 1, r], moves[r] = res["delta"], float(res["move"])
     delta, reverted = limit_moves(delta)
     n_types = rules.n_types
     rows = np.concatenate([base_lut.offsets[:n_types],

@@ -40,7 +40,8 @@ def test02_relaxation_spreads_the_state_children():
     sl._G["parent_center"] = np.r_[True, sl._G["parent_state"][1:] != sl._G["parent_state"][:-1]]
     for r in (0, 8, 35):
         k = r + 1
-        _, disp, move = sl._relax_column(r)
+        _, res = sl._relax_column(r)
+        disp, move = res["delta"], float(res["move"])
         assert disp.shape == (len(geo), k) and np.isfinite(disp).all()
         sp = sl.PARENT_SPACING / np.sqrt(k)
         assert 0 < move < 0.5 and np.abs(disp).max() < 1.5 * sp
