@@ -31,10 +31,14 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     t.add_argument("--rank-level", type=int, default=3,
                    help="subdivision level of the ranking patch (default 3)")
     lut = sub.add_parser("lut", help="an offset lookup table for a target spectrum",
-                         description="Build an offset LUT by tied Lloyd relaxation: the "
-                         "rank-<=r children of large patches sit at centroid + offset[parent type, "
-                         "slot, r]; each Lloyd step (exact Voronoi centroids) moves every offset by "
-                         "the mean proposal over its occurrences (~6.6 min on 2 cores).")
+                         description="Build an offset LUT. --states type: tied Lloyd relaxation: "
+                         "the rank-<=r children of large patches sit at centroid + offset[parent "
+                         "type, slot, r]; each Lloyd step (exact Voronoi centroids) moves every "
+                         "offset by the mean proposal over its occurrences (~6.6 min on 2 cores). "
+                         "--states full: per structural state, Lloyd on a patch of the state's "
+                         "tile and its ring (ring children fixed at type-keyed positions); "
+                         "--top 30000 takes 26 min on 2 cores (79 MB). --states compressed: the "
+                         "committed default from a full table (5 s, 19 MB at --rows 6000).")
     lut.add_argument("--out", default=None,
                      help="default tables/blue-type.npz (type), tables/blue-full.npz (full), "
                      "tables/blue.npz (compressed: the committed default)")
@@ -43,9 +47,9 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                      help="what the offsets are keyed by: 'type' (407 x 37 x 36, tied Lloyd; "
                      "default), 'full' (structural states, per-state Lloyd on ring patches "
                      "over the type table --base), 'compressed' (the --rows most frequent "
-                     "states of a full table --from, others mapped to their nearest kept row)")
+                     "states of a full table --from; the other states read their type's row)")
     lut.add_argument("--base", default="blue-type",
-                     help="full: the type-keyed table the states refine (default blue)")
+                     help="full: the type-keyed table the states refine (default blue-type)")
     lut.add_argument("--top", type=int, default=None,
                      help="full: optimize only the TOP most frequent states (default: all)")
     lut.add_argument("--from", dest="source", default="tables/blue-full.npz",
@@ -54,7 +58,8 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                      help="compressed: state rows kept (default 6000; ~2.6 KB each)")
     lut.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
     lut.add_argument("--patches", type=int, default=6, help="patches per rank column (default 6)")
-    lut.add_argument("--iterations", type=int, default=15, help="Lloyd iterations (default 15)")
+    lut.add_argument("--iterations", type=int, default=15,
+                     help="type: tied Lloyd iterations (default 15)")
     lut.add_argument("--min-core", type=int, default=1500,
                      help="fewest core parents per patch (default 1500)")
     lut.add_argument("--dtype", default="float16", choices=["float16", "float32"])
