@@ -71,3 +71,16 @@ def test05_smoothing_across_columns():
     assert np.allclose(out[0, 0, 8:28], np.arange(8, 28), atol=1e-6)
     assert out[0, 5, 10].real < 1.0 and out[0, 5, 11].real > 0      # spread to neighbours
     assert np.all(out[0, 5, :5] == 0)                                  # unused entries untouched
+
+
+def test06_state_builds_refuse_bad_sources(tmp_path):
+    out = tmp_path / "c.npz"
+    res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "lut", "--states", "compressed",
+                          "--from", str(tmp_path / "missing.npz"), "--out", str(out)],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "missing.npz" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not out.exists()
+    res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "lut", "--states", "full",
+                          "--base", "blue", "--top", "10", "--out", str(out)],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "state-keyed" in res.stderr and not out.exists()
