@@ -98,8 +98,8 @@ def _relax_column(r: int) -> tuple[int, np.ndarray, float]:
     bounds = np.searchsorted(np.cumsum(per_state), np.arange(1, 1 + int(per_state.sum())
                                                              // BATCH_POINTS + 1) * BATCH_POINTS)
     edges = np.unique(np.concatenate([[0], np.minimum(bounds + 1, n_states), [n_states]]))
-    # fixed guard points (spacing sp) on a circle one spacing outside the state's own kept
-    # children fill the gaps a ring leaves (3-tile rings at low r): kept only where no ring
+    # fixed guard points (spacing sp) on a circle two spacings beyond the state's farthest
+    # kept child fill the gaps a ring leaves (3-tile rings at low r): kept only where no ring
     # point lies within 0.8 sp, so they bound cells without adding density elsewhere
     r_own = rad - 2.0 * sp
     n_guard = int(np.ceil(2 * np.pi * (r_own.max() + sp) / sp))
