@@ -194,7 +194,7 @@ def cmd_study_pixel(args) -> None:
     out = _output_dir(args.out)
     try:
         rows, bias = pixel_study(out, scenes=scenes, spps=spps, seeds=args.seeds or 4,
-                                 res=args.res, samplers=samplers, bias_renders=args.bias_renders,
+                                 res=args.res or 128, samplers=samplers, bias_renders=args.bias_renders,
                                  images=args.images, progress=not args.quiet)
     except rd.RenderError as exc:
         raise CLIError(str(exc)) from None
@@ -211,9 +211,35 @@ def cmd_study_pixel(args) -> None:
     print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'}")
 
 
+def cmd_study_envmap(args) -> None:
+    from trihex import render as rd
+    from trihex.study_envmap import MAPS, SAMPLERS, envmap_study
+    from trihex.study_pixel import summarize
+    maps = [m.strip() for m in args.maps.split(",") if m.strip()] if args.maps else list(MAPS)
+    samplers = _csv_list(args.samplers, SAMPLERS, "sampler") if args.samplers else list(SAMPLERS)
+    spps = _spp_list(args.spp)
+    out = _output_dir(args.out)
+    try:
+        rows = envmap_study(out, maps=maps, spps=spps, seeds=args.seeds or 3, res=args.res or 96,
+                            samplers=samplers, progress=not args.quiet)
+    except rd.RenderError as exc:
+        raise CLIError(str(exc)) from None
+    summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
+    print(f"{'map/object/strategy':<28} {'sampler':<12} {'spp':>5} {'MSE':>10} {'seconds':>8} "
+          f"{'MSE/indep':>9}")
+    for key, v in summ.items():
+        scene, sampler, spp = key.split("|")
+        ind = summ.get(f"{scene}|independent|{spp}")
+        ratio = f"{v['mse'] / ind['mse']:9.3f}" if ind else f"{'':9}"
+        print(f"{scene:<28} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} {ratio}")
+    print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
+
+
 def cmd_study(args) -> None:
     if args.what == "pixel":
         return cmd_study_pixel(args)
+    if args.what == "envmap":
+        return cmd_study_envmap(args)
     out = _output_dir(args.out)
     from trihex import study_points as st
     if args.what == "uniform":
@@ -312,8 +338,11 @@ def make_parser() -> argparse.ArgumentParser:
                         "jittered, scrambled Sobol and Lloyd. 'pixel': Mitsuba renders of the "
                         "scenes/ with every built-in sampler and trihex against cached references: "
                         "CSV (scene, sampler, spp, seed, mse, seconds), MSE vs spp, MSE vs time and "
-                        "error spectra, and a bias check of trihex (z-scores).")
-    st.add_argument("what", choices=["uniform", "integration", "pixel"])
+                        "error spectra, and a bias check of trihex (z-scores). 'envmap': "
+                        "environment maps through Mitsuba's envmap warp on a diffuse and a glossy "
+                        "object, emitter sampling only and MIS, every sampler against cached "
+                        "references (CSV, MSE vs spp and vs time per map).")
+    st.add_argument("what", choices=["uniform", "integration", "pixel", "envmap"])
     st.add_argument("--out", default="results/study", help="output directory (default results/study)")
     st.add_argument("-n", type=_positive_int, default=4096, help="points (uniform study; default 4096)")
     st.add_argument("--max-n", type=_positive_int, default=16384,
@@ -323,7 +352,11 @@ def make_parser() -> argparse.ArgumentParser:
     st.add_argument("--scenes", default=None, help="pixel: comma-separated scenes (default all)")
     st.add_argument("--samplers", default=None, help="pixel: comma-separated samplers (default all)")
     st.add_argument("--spp", default="1,4,16,64,256", help="pixel: spp list (default 1,4,16,64,256)")
-    st.add_argument("--res", type=_positive_int, default=128, help="pixel: image size (default 128)")
+    st.add_argument("--res", type=_positive_int, default=None,
+                    help="pixel / envmap: image size (default 128 / 96)")
+    st.add_argument("--maps", default=None,
+                    help="envmap: comma-separated maps of scenes/envmaps or .exr paths "
+                    "(default sunset,courtyard,forest,sunrise,studio)")
     st.add_argument("--bias-renders", type=int, default=16,
                     help="pixel: trihex renders of the bias check (default 16; 0 = off)")
     st.add_argument("--images", action="store_true", help="pixel: also write 16-spp PNGs")

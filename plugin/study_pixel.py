@@ -45,14 +45,18 @@ def write_exr(path: Path, img: np.ndarray) -> None:
     tmp.replace(path)
 
 
-def reference(out: Path, scene_name: str, res: int, progress: bool = True) -> np.ndarray:
-    """Cached converged image of a scene (multijitter, 1024-spp chunks, distinct seeds)."""
+def reference(out: Path, scene_name: str, res: int, progress: bool = True,
+              params: dict | None = None) -> np.ndarray:
+    """Cached converged image of a scene (multijitter, 1024-spp chunks, distinct seeds);
+    ``params`` are extra scene parameters (part of the cache key)."""
+    params = params or {}
     spp = REFERENCE_SPP.get(scene_name, REFERENCE_SPP_DEFAULT)
-    path = out / "reference" / f"{scene_name}_{res}_{REFERENCE_SAMPLER}_{spp}spp.exr"
+    tag = "".join(f"_{k}-{Path(str(v)).stem}" for k, v in sorted(params.items()))
+    path = out / "reference" / f"{scene_name}{tag}_{res}_{REFERENCE_SAMPLER}_{spp}spp.exr"
     if path.is_file():
         return read_exr(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    scene = rd.load_scene(scene_name, REFERENCE_SAMPLER, 1024, res)
+    scene = rd.load_scene(scene_name, REFERENCE_SAMPLER, 1024, res, **params)
     chunks = spp // 1024
     acc = 0.0
     for k in tqdm(range(chunks), desc=f"reference {scene_name}", disable=not progress,

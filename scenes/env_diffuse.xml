@@ -1,15 +1,18 @@
 <!-- Environment lighting only: a diffuse sphere on a diffuse disc lit by an HDR map
      (CC0, envmaps/LICENSE.txt). direct integrator with one emitter sample and no BSDF
-     sample, so the emitter's 2D sample (the envmap warp) is the only light decision.
-     Used by the environment-map study. Box filter. -->
+     sample by default (parameters emitter_samples, bsdf_samples; 1 and 1 = MIS), so the
+     emitter's 2D sample (the envmap warp) is the only light decision. Used by the
+     environment-map study. Box filter. -->
 <scene version="3.0.0">
     <default name="spp" value="16"/>
     <default name="res" value="128"/>
     <default name="sampler" value="independent"/>
     <default name="envmap" value="envmaps/sunset.exr"/>
+    <default name="emitter_samples" value="1"/>
+    <default name="bsdf_samples" value="0"/>
     <integrator type="direct">
-        <integer name="emitter_samples" value="1"/>
-        <integer name="bsdf_samples" value="0"/>
+        <integer name="emitter_samples" value="$emitter_samples"/>
+        <integer name="bsdf_samples" value="$bsdf_samples"/>
     </integrator>
     <sensor type="perspective">
         <float name="fov" value="35"/>

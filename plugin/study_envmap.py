@@ -1,0 +1,140 @@
+"""``trihex study envmap``: environment-map importance sampling through the sampler.
+
+Method (a) of the envmap issue: Mitsuba's ``envmap`` emitter warps the sampler's 2D emitter
+sample (Hierarchical2D); trihex feeds it a full per-pixel trihex set in that dimension.
+Every map is rendered on a diffuse and a glossy object, with emitter samples only and
+with MIS (one emitter + one BSDF sample, ``direct``), for every sampler, spp and seed,
+against a cached multijitter reference. Maps are checked before any render: NaN,
+infinite or negative texels are an error that counts them.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from trihex import render as rd  # noqa: E402
+from trihex.study_pixel import COLORS, SEED_STRIDE, reference, summarize  # noqa: E402
+
+MAPS = ("sunset", "courtyard", "forest", "sunrise", "studio")     # smooth ... peaky
+OBJECTS = {"diffuse": "env_diffuse", "glossy": "env_glossy"}
+STRATEGIES = {"emitter": {"bsdf_samples": 0}, "mis": {"bsdf_samples": 1}}
+SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler", "trihex")
+
+
+def map_path(name: str) -> Path:
+    """A map name (scenes/envmaps/NAME.exr) or a path to an EXR."""
+    p = Path(name)
+    if p.suffix.lower() == ".exr" and p.is_file():
+        return p.resolve()
+    q = rd.scenes_dir() / "envmaps" / f"{name}.exr"
+    if not q.is_file():
+        raise rd.RenderError(f"unknown environment map '{name}' (no {q}); valid: "
+                             f"{', '.join(MAPS)} or a path to an .exr file")
+    return q
+
+
+#: Negative texels down to this fraction of the map's mean are lossy-compression noise (the
+#: shipped DWAB maps have 3-826 such texels, at worst -0.0022 against a mean of 0.80).
+NOISE_FLOOR = 1e-2
+
+
+def check_map(path: Path) -> dict:
+    """Texel statistics of an RGB map. NaN, infinite, or clearly negative texels (below
+    -NOISE_FLOOR x mean) are an error that counts them; tiny negatives are counted only."""
+    import mitsuba as mi
+    arr = np.array(mi.Bitmap(str(path)), dtype=np.float64)
+    finite_mean = float(np.nan_to_num(arr, nan=0, posinf=0, neginf=0).mean())
+    bad = {"NaN": int(np.isnan(arr).any(-1).sum()), "infinite": int(np.isinf(arr).any(-1).sum()),
+           "negative": int((arr < -NOISE_FLOOR * abs(finite_mean)).any(-1).sum())}
+    if any(bad.values()):
+        what = ", ".join(f"{n} {k}" for k, n in bad.items() if n)
+        raise rd.RenderError(f"environment map {path} has {what} texels; radiance must be "
+                             "finite and >= 0 (fix or clamp the map)")
+    lum = arr[..., :3] @ np.array([0.2126, 0.7152, 0.0722])
+    h = lum.shape[0]
+    w = np.sin((np.arange(h) + 0.5) / h * np.pi)[:, None]
+    weighted = lum * w
+    return {"width": arr.shape[1], "height": h, "mean": float(lum.mean()),
+            "peak_over_mean": float(weighted.max() / max(weighted.mean(), 1e-300)),
+            "tiny_negative_texels": int((arr < 0).any(-1).sum())}
+
+
+def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3, res: int = 96,
+                 samplers=SAMPLERS, objects=tuple(OBJECTS), strategies=tuple(STRATEGIES),
+                 progress: bool = True) -> list[dict]:
+    """Render, measure, chart; returns the CSV rows."""
+    from trihex.cli import save_csv
+    rd.use_variant()
+    paths = {m: map_path(m) for m in maps}
+    stats = {m: check_map(p) for m, p in paths.items()}           # before any render
+    rows: list[dict] = []
+    total = len(maps) * len(objects) * len(strategies) * len(samplers) * len(spps) * seeds
+    bar = tqdm(total=total, desc="envmap study", disable=not progress)
+    for m in maps:
+        for obj in objects:
+            for strat in strategies:
+                params = {"envmap": str(paths[m]), **STRATEGIES[strat]}
+                ref = reference(out, OBJECTS[obj], res, progress, params=params)
+                for sampler in samplers:
+                    scene = rd.load_scene(OBJECTS[obj], sampler, spps[0], res, **params)
+                    for spp in spps:
+                        scene.sensors()[0].sampler().set_sample_count(spp)
+                        if rd.actual_spp(scene) != spp:
+                            bar.update(seeds)
+                            continue
+                        rd.render(scene, spp, seed=SEED_STRIDE * 255)        # compile
+                        for k in range(seeds):
+                            img, sec = rd.render(scene, spp, seed=1 + SEED_STRIDE * k)
+                            if not np.isfinite(img).all():
+                                raise rd.RenderError(f"{sampler} produced non-finite pixels on "
+                                                     f"{m} ({obj}, {strat}, {spp} spp)")
+                            rows.append({"map": m, "object": obj, "strategy": strat,
+                                         "sampler": sampler, "spp": spp, "seed": k,
+                                         "mse": float(np.mean((img - ref) ** 2)),
+                                         "seconds": sec})
+                            bar.update(1)
+    bar.close()
+    save_csv(out / "envmap.csv", ["map", "object", "strategy", "sampler", "spp", "seed", "mse",
+                                  "seconds"],
+             [[r["map"], r["object"], r["strategy"], r["sampler"], r["spp"], r["seed"],
+               f"{r['mse']:.6e}", f"{r['seconds']:.4f}"] for r in rows])
+    (out / "envmap_summary.json").write_text(json.dumps({"maps": stats, "mean": summarize(
+        [dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])}, indent=1))
+    chart(out, rows, maps, objects, strategies)
+    return rows
+
+
+def chart(out: Path, rows: list[dict], maps, objects, strategies) -> None:
+    from trihex.figures import save_figure
+    configs = [(o, s) for o in objects for s in strategies]
+    fig, axes = plt.subplots(len(configs) + 1, len(maps), figsize=(3.6 * len(maps),
+                                                                    3.0 * (len(configs) + 1)),
+                             squeeze=False)
+    summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
+    labels = [s for s in SAMPLERS if any(r["sampler"] == s for r in rows)]
+    for j, m in enumerate(maps):
+        for i, (o, s) in enumerate(configs + [configs[0]]):
+            ax = axes[i, j]
+            timed = i == len(configs)
+            for lab in labels:
+                pts = sorted((int(k.split("|")[2]), v) for k, v in summ.items()
+                             if k.startswith(f"{m}/{o}/{s}|{lab}|"))
+                if not pts:
+                    continue
+                x = [v["seconds"] for _, v in pts] if timed else [p for p, _ in pts]
+                ax.loglog(x, [v["mse"] for _, v in pts], marker="o", ms=3, label=lab,
+                          color=COLORS.get(lab, "k"), lw=2 if lab == "trihex" else 1)
+            ax.set_title(f"{m}: {o}, {s}" + (" (vs time)" if timed else ""), fontsize=9)
+            ax.set_xlabel("seconds" if timed else "spp", fontsize=8)
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, out / "envmap_study.png")
+    plt.close(fig)
