@@ -70,10 +70,13 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                  samplers=SAMPLERS, objects=tuple(OBJECTS), strategies=tuple(STRATEGIES),
                  progress: bool = True) -> list[dict]:
     """Render, measure, chart; returns the CSV rows."""
+    import mitsuba as mi
     from trihex.cli import save_csv
-    rd.use_variant()
     paths = {m: map_path(m) for m in maps}
+    if mi.variant() is None:
+        mi.set_variant("scalar_rgb")                              # enough to read bitmaps
     stats = {m: check_map(p) for m, p in paths.items()}           # before any render
+    rd.use_variant()
     rows: list[dict] = []
     total = len(maps) * len(objects) * len(strategies) * len(samplers) * len(spps) * seeds
     bar = tqdm(total=total, desc="envmap study", disable=not progress)

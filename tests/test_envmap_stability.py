@@ -1,0 +1,80 @@
+"""Environment lighting through the trihex sampler where methods fail (envmap issue, (a))."""
+import os
+
+import numpy as np
+import pytest
+
+mi = pytest.importorskip("mitsuba")
+
+from test_cli import _one_line_error, run  # noqa: E402
+
+llvm_only = pytest.mark.skipif(not os.environ.get("DRJIT_LIBLLVM_PATH"),
+                               reason="needs LLVM 19: run through `make test`")
+
+
+def _scene(bitmap, sampler="trihex", spp=16, res=8, bsdf_samples=0):
+    t = mi.ScalarTransform4f()
+    return mi.load_dict({
+        "type": "scene",
+        "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": bsdf_samples},
+        "sensor": {"type": "orthographic", "to_world": t.look_at([0, 1, 0], [0, 0, 0], [0, 0, 1]),
+                   "film": {"type": "hdrfilm", "width": res, "height": res,
+                            "rfilter": {"type": "box"}},
+                   "sampler": {"type": sampler, "sample_count": spp}},
+        "emitter": {"type": "envmap", "bitmap": mi.Bitmap(np.asarray(bitmap, np.float32))},
+        "floor": {"type": "rectangle", "to_world": t.rotate([1, 0, 0], -90).scale(10),
+                  "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.5}}}})
+
+
+@pytest.fixture
+def llvm():
+    mi.set_variant("llvm_ad_rgb")
+    from trihex.sampler import register
+    register()
+
+
+@llvm_only
+@pytest.mark.parametrize("spp", [1, 1024])
+@pytest.mark.parametrize("shape", [(8, 16), (2, 4)])
+def test01_constant_map_closed_form(llvm, spp, shape):
+    """A diffuse floor (albedo 0.5) under a constant map L = 0.7 has radiance 0.35."""
+    img = np.array(mi.render(_scene(np.full(shape + (3,), 0.7), spp=spp)))
+    assert np.isfinite(img).all() and img.min() >= 0
+    tol = 0.05 if spp == 1 else 0.002             # 1 spp: 64 pixel channels x 3 of noise
+    assert abs(img.mean() - 0.35) < tol
+
+
+@llvm_only
+def test02_black_map_gives_a_zero_image(llvm):
+    img = np.array(mi.render(_scene(np.zeros((8, 16, 3)), bsdf_samples=1)))
+    assert np.isfinite(img).all() and img.max() == 0
+
+
+@llvm_only
+def test03_sun_of_ten_thousand_times_the_mean(llvm):
+    sun = np.full((64, 128, 3), 0.1)
+    sun[10, 40] = 0.1 * 1e4 * 64 * 128 / 100
+    means = {s: np.array(mi.render(_scene(sun, sampler=s, spp=256, res=16))).mean()
+             for s in ("independent", "trihex")}
+    assert np.isfinite(list(means.values())).all()
+    assert abs(means["trihex"] / means["independent"] - 1) < 0.02
+
+
+def test04_bad_texels_are_counted(tmp_path):
+    mi.set_variant("scalar_rgb")
+    arr = np.full((8, 16, 3), 0.7, np.float32)
+    arr[1, 2, 0] = np.nan
+    arr[3, 4] = np.inf
+    arr[5, 6, 1] = -1.0
+    path = tmp_path / "bad.exr"
+    mi.Bitmap(arr).write(str(path))
+    res = run("study", "envmap", "--maps", str(path), "--out", str(tmp_path / "o"))
+    _one_line_error(res)
+    assert "1 NaN" in res.stderr and "1 infinite" in res.stderr and "1 negative" in res.stderr
+    assert not (tmp_path / "o" / "envmap.csv").exists()
+
+
+def test05_unknown_map_name(tmp_path):
+    res = run("study", "envmap", "--maps", "moon", "--out", str(tmp_path / "o"))
+    _one_line_error(res)
+    assert "unknown environment map 'moon'" in res.stderr
