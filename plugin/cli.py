@@ -220,8 +220,9 @@ def cmd_study_envmap(args) -> None:
     spps = _spp_list(args.spp)
     out = _output_dir(args.out)
     try:
-        rows = envmap_study(out, maps=maps, spps=spps, seeds=args.seeds or 3, res=args.res or 96,
-                            samplers=samplers, progress=not args.quiet)
+        rows, bias = envmap_study(out, maps=maps, spps=spps, seeds=args.seeds or 3,
+                                  res=args.res or 96, samplers=samplers,
+                                  bias_renders=args.bias_renders, progress=not args.quiet)
     except rd.RenderError as exc:
         raise CLIError(str(exc)) from None
     summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
@@ -232,6 +233,9 @@ def cmd_study_envmap(args) -> None:
         ind = summ.get(f"{scene}|independent|{spp}")
         ratio = f"{v['mse'] / ind['mse']:9.3f}" if ind else f"{'':9}"
         print(f"{scene:<28} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} {ratio}")
+    for key, b in bias.items():
+        print(f"bias {key}: mean of {b['renders']} trihex renders at {b['spp']} spp, "
+              f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
     print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
 
 
@@ -358,7 +362,7 @@ def make_parser() -> argparse.ArgumentParser:
                     help="envmap: comma-separated maps of scenes/envmaps or .exr paths "
                     "(default sunset,courtyard,forest,sunrise,studio)")
     st.add_argument("--bias-renders", type=int, default=16,
-                    help="pixel: trihex renders of the bias check (default 16; 0 = off)")
+                    help="pixel / envmap: trihex renders of the bias check (default 16; 0 = off)")
     st.add_argument("--images", action="store_true", help="pixel: also write 16-spp PNGs")
     st.add_argument("--quiet", action="store_true")
     st.set_defaults(func=cmd_study)

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from trihex import render as rd  # noqa: E402
-from trihex.study_pixel import COLORS, SEED_STRIDE, reference, summarize  # noqa: E402
+from trihex.study_pixel import COLORS, SEED_STRIDE, bias_check, reference, summarize  # noqa: E402
 
 MAPS = ("sunset", "courtyard", "forest", "sunrise", "studio")     # smooth ... peaky
 OBJECTS = {"diffuse": "env_diffuse", "glossy": "env_glossy"}
@@ -68,8 +68,9 @@ def check_map(path: Path) -> dict:
 
 def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3, res: int = 96,
                  samplers=SAMPLERS, objects=tuple(OBJECTS), strategies=tuple(STRATEGIES),
-                 progress: bool = True) -> list[dict]:
-    """Render, measure, chart; returns the CSV rows."""
+                 bias_renders: int = 16, progress: bool = True) -> tuple[list[dict], dict]:
+    """Render, measure, chart; returns the CSV rows and the trihex bias check per map and
+    configuration (z of the mean of ``bias_renders`` 16-spp renders)."""
     import mitsuba as mi
     from trihex.cli import save_csv
     paths = {m: map_path(m) for m in maps}
@@ -104,14 +105,23 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                                          "seconds": sec})
                             bar.update(1)
     bar.close()
+    bias = {}
+    if bias_renders > 1 and "trihex" in samplers:
+        for m in maps:
+            for obj in objects:
+                for strat in strategies:
+                    params = {"envmap": str(paths[m]), **STRATEGIES[strat]}
+                    bias[f"{m}/{obj}/{strat}"] = bias_check(out, OBJECTS[obj], res,
+                                                            renders=bias_renders,
+                                                            progress=False, params=params)
     save_csv(out / "envmap.csv", ["map", "object", "strategy", "sampler", "spp", "seed", "mse",
                                   "seconds"],
              [[r["map"], r["object"], r["strategy"], r["sampler"], r["spp"], r["seed"],
                f"{r['mse']:.6e}", f"{r['seconds']:.4f}"] for r in rows])
-    (out / "envmap_summary.json").write_text(json.dumps({"maps": stats, "mean": summarize(
+    (out / "envmap_summary.json").write_text(json.dumps({"maps": stats, "bias": bias, "mean": summarize(
         [dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])}, indent=1))
     chart(out, rows, maps, objects, strategies)
-    return rows
+    return rows, bias
 
 
 def chart(out: Path, rows: list[dict], maps, objects, strategies) -> None:

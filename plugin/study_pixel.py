@@ -131,15 +131,15 @@ def pixel_study(out: Path, scenes=tuple(rd.SCENES), spps=(1, 4, 16, 64, 256), se
 
 
 def bias_check(out: Path, scene_name: str, res: int, renders: int = 16, spp: int = 16,
-               sampler: str = "trihex", progress: bool = True) -> dict:
+               sampler: str = "trihex", progress: bool = True, params: dict | None = None) -> dict:
     """z-scores of the mean of ``renders`` renders against the reference.
 
     ``z_image``: image-mean difference over its standard error (from the renders' spread);
     ``frac_pixels_3sigma``: share of pixel channels with |z| > 3 (0.27 % when unbiased
     and Gaussian).
     """
-    ref = reference(out, scene_name, res, progress=False)
-    scene = rd.load_scene(scene_name, sampler, spp, res)
+    ref = reference(out, scene_name, res, progress=False, params=params)
+    scene = rd.load_scene(scene_name, sampler, spp, res, **(params or {}))
     imgs = np.stack([rd.render(scene, spp, seed=(1 << 31) + SEED_STRIDE * k)[0]
                      for k in tqdm(range(renders), desc=f"bias {scene_name}", disable=not progress,
                                    leave=False)])

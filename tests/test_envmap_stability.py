@@ -78,3 +78,21 @@ def test05_unknown_map_name(tmp_path):
     res = run("study", "envmap", "--maps", "moon", "--out", str(tmp_path / "o"))
     _one_line_error(res)
     assert "unknown environment map 'moon'" in res.stderr
+
+
+@llvm_only
+def test06_tiny_envmap_study(tmp_path):
+    import csv
+    import json
+    out = tmp_path / "o"
+    res = run("study", "envmap", "--maps", "studio", "--spp", "4", "--seeds", "1", "--res", "16",
+              "--samplers", "independent,trihex", "--bias-renders", "4", "--quiet",
+              "--out", str(out))
+    assert res.returncode == 0, res.stderr[-3000:]
+    rows = list(csv.DictReader(open(out / "envmap.csv")))
+    assert len(rows) == 2 * 2 * 2 and all(float(r["mse"]) > 0 for r in rows)
+    summary = json.loads((out / "envmap_summary.json").read_text())
+    assert summary["maps"]["studio"]["tiny_negative_texels"] == 3
+    assert set(summary["bias"]) == {f"studio/{o}/{s}" for o in ("diffuse", "glossy")
+                                    for s in ("emitter", "mis")}
+    assert (out / "envmap_study.png").stat().st_size > 10_000
