@@ -149,7 +149,8 @@ def cmd_bench(args) -> None:
         from trihex.bench import print_render_rows, render_overhead
         from trihex.render import RenderError
         try:
-            print_render_rows(render_overhead(repeats=args.repeats))
+            print_render_rows(render_overhead(repeats=args.repeats)
+                              + render_overhead("env_diffuse", repeats=args.repeats))
         except RenderError as exc:
             raise CLIError(str(exc)) from None
 
@@ -379,8 +380,8 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--density", default=None, help="density image for the adaptive rows")
     b.add_argument("--csv", default=None)
     b.add_argument("--render", action="store_true",
-                   help="also time a 256^2, 64 spp path-traced render with trihex against "
-                   "Mitsuba's independent sampler (llvm_ad_rgb)")
+                   help="also time 256^2, 64 spp renders (path_box, and env_diffuse = envmap "
+                   "warp) with trihex against Mitsuba's independent sampler (llvm_ad_rgb)")
     b.set_defaults(func=cmd_bench)
 
     sub.add_parser("build", help="build tables (offline builder; see 'trihex build --help')",
