@@ -199,17 +199,22 @@ def cmd_study_pixel(args) -> None:
                                  images=args.images, progress=not args.quiet)
     except rd.RenderError as exc:
         raise CLIError(str(exc)) from None
-    summ = summarize(rows)
-    print(f"{'scene':<12} {'sampler':<12} {'spp':>5} {'MSE':>10} {'seconds':>8} {'MSE/indep':>9}")
+    _print_render_summary(summarize(rows), bias, "scene", 12)
+    print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'}")
+
+
+def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None:
+    """MSE / seconds / ratio-to-independent table of a render study, then its bias checks."""
+    print(f"{what:<{width}} {'sampler':<12} {'spp':>5} {'MSE':>10} {'seconds':>8} {'MSE/indep':>9}")
     for key, v in summ.items():
         scene, sampler, spp = key.split("|")
         ind = summ.get(f"{scene}|independent|{spp}")
         ratio = f"{v['mse'] / ind['mse']:9.3f}" if ind else f"{'':9}"
-        print(f"{scene:<12} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} {ratio}")
-    for scene, b in bias.items():
-        print(f"bias {scene}: mean of {b['renders']} trihex renders at {b['spp']} spp, "
+        print(f"{scene:<{width}} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} "
+              f"{ratio}")
+    for key, b in bias.items():
+        print(f"bias {key}: mean of {b['renders']} trihex renders at {b['spp']} spp, "
               f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
-    print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'}")
 
 
 def cmd_study_envmap(args) -> None:
@@ -227,16 +232,7 @@ def cmd_study_envmap(args) -> None:
     except rd.RenderError as exc:
         raise CLIError(str(exc)) from None
     summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
-    print(f"{'map/object/strategy':<28} {'sampler':<12} {'spp':>5} {'MSE':>10} {'seconds':>8} "
-          f"{'MSE/indep':>9}")
-    for key, v in summ.items():
-        scene, sampler, spp = key.split("|")
-        ind = summ.get(f"{scene}|independent|{spp}")
-        ratio = f"{v['mse'] / ind['mse']:9.3f}" if ind else f"{'':9}"
-        print(f"{scene:<28} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} {ratio}")
-    for key, b in bias.items():
-        print(f"bias {key}: mean of {b['renders']} trihex renders at {b['spp']} spp, "
-              f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
+    _print_render_summary(summ, bias, "map/object/strategy", 28)
     print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
 
 
