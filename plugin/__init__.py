@@ -10,6 +10,8 @@ __version__ = "0.1.0"
 from trihex.sampling import sample  # noqa: E402
 from trihex.sampler import register  # noqa: E402
 
+__all__ = ["sample", "register", "__version__"]
+
 
 def _register_if_variant_active() -> None:
     mi = sys.modules.get("mitsuba")

@@ -14,8 +14,6 @@ SCENES = {
     "env_diffuse": "environment lighting (pixel + envmap warp sample)",
     "path_box": "path tracing, max_depth 6 (many dimensions)",
 }
-#: Mitsuba's own samplers compared against trihex.
-BUILTIN_SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 DEFAULT_VARIANT = "llvm_ad_rgb"
 
 
@@ -71,22 +69,6 @@ def render(scene, spp: int, seed: int) -> tuple[np.ndarray, float]:
     dr.sync_thread()
     seconds = time.perf_counter() - t
     return np.array(img, dtype=np.float64)[..., :3], seconds
-
-
-def render_mean(scene, spp: int, seeds, chunk: int = 1024) -> np.ndarray:
-    """Mean image of renders at ``spp`` over seeds, in chunks of at most ``chunk`` spp."""
-    acc, n = 0.0, 0
-    for s in seeds:
-        left = spp
-        k = 0
-        while left > 0:
-            step = min(chunk, left)
-            img, _ = render(scene, step, seed=int(s) * 4099 + k)
-            acc = acc + img * step
-            n += step
-            left -= step
-            k += 1
-    return acc / n
 
 
 def actual_spp(scene) -> int:

@@ -1,6 +1,4 @@
 """Paper Fig. 2 invariants at test scale (full scale: `trihex fig2`)."""
-import numpy as np
-import pytest
 
 from trihex import spectrum as sp
 from trihex import tiling as T
