@@ -47,7 +47,8 @@ demo: setup
 	  --spp 4,16,64 --seeds 2 --bias-renders 0 --images --out results/demo
 
 bench: setup
-	$(WITH_LLVM) $(BIN)/trihex bench --render --density scenes/envmaps/sunset.exr
+	$(WITH_LLVM) $(BIN)/trihex bench --render --density scenes/envmaps/sunset.exr \
+	  --tables blue-type,step,ramp,blue
 
 clean:
 	rm -rf results .pytest_cache

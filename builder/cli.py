@@ -42,7 +42,15 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     lut.add_argument("--out", default=None,
                      help="default tables/blue-type.npz (type), tables/blue-full.npz (full), "
                      "tables/blue.npz (compressed: the committed default)")
-    lut.add_argument("--target", default="blue", choices=["blue"], help="target spectrum (default blue)")
+    lut.add_argument("--target", default="blue",
+                     help="target spectrum (default blue): blue | step:nu0=0.45 | "
+                     "peak:nu0=0.45,height=2.5 | radial:FILE.csv (columns nu,P; nu = |k|/sqrt(N)) "
+                     "| pcf:FILE.csv (columns r,g; r in mean spacings 1/sqrt(N)) | "
+                     "points:FILE.npy (spectrum of an (N,2) set) | aniso:ratio=1.5,angle=0,nu0=0.45. "
+                     "Non-blue targets: tied PCF matching, --states type only")
+    lut.add_argument("--quick", action="store_true",
+                     help="type: 2 patches, 20 iterations per column (general targets: ~11 "
+                     "min on 2 cores instead of ~22; rougher, see README)")
     lut.add_argument("--states", default="type", choices=["type", "full", "compressed"],
                      help="what the offsets are keyed by: 'type' (407 x 37 x 36, tied Lloyd; "
                      "default), 'full' (structural states, per-state Lloyd on ring patches "
@@ -57,9 +65,11 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     lut.add_argument("--rows", type=int, default=6000,
                      help="compressed: state rows kept (default 6000; ~2.6 KB each)")
     lut.add_argument("--seed", type=int, default=0, help="build seed (default 0)")
-    lut.add_argument("--patches", type=int, default=6, help="patches per rank column (default 6)")
-    lut.add_argument("--iterations", type=int, default=15,
-                     help="type: tied Lloyd iterations (default 15)")
+    lut.add_argument("--patches", type=int, default=None,
+                     help="patches per rank column (default 6 for blue, 2 for general targets)")
+    lut.add_argument("--iterations", type=int, default=None,
+                     help="type: tied iterations (default 15 Lloyd steps for blue, 40 "
+                     "gradient steps for general targets)")
     lut.add_argument("--min-core", type=int, default=1500,
                      help="fewest core parents per patch (default 1500)")
     lut.add_argument("--dtype", default="float16", choices=["float16", "float32"])
@@ -82,7 +92,27 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
     args = make_parser(prog).parse_args(argv)
-    if args.out is None:
+    goal = None
+    if args.what == "lut":
+        from trihex.targets import TargetError, parse_target
+        try:
+            goal = parse_target(args.target)
+        except TargetError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
+        if goal.kind != "blue" and args.states != "type":
+            print(f"{prog}: error: --states {args.states} refines blue-noise tables only; "
+                  f"build '{goal.spec}' with --states type", file=sys.stderr)
+            return 2
+        general = goal.kind != "blue"
+        quick = (2, 20) if general else (2, 8)
+        full = (2, 40) if general else (6, 15)
+        defaults = quick if args.quick else full
+        args.patches = args.patches if args.patches is not None else defaults[0]
+        args.iterations = args.iterations if args.iterations is not None else defaults[1]
+    if args.out is None and goal is not None and goal.kind != "blue":
+        args.out = f"tables/{goal.name}.npz"
+    elif args.out is None:
         args.out = {"type": "tables/blue-type.npz", "full": "tables/blue-full.npz",
                     "compressed": "tables/blue.npz"}[args.states]
     out = Path(args.out)
@@ -126,7 +156,7 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
                 report = build_lut(out, tiling=args.tiling, seed=args.seed, patches=args.patches,
                                    iterations=args.iterations, min_core=args.min_core,
                                    workers=workers, dtype=args.dtype, progress=not args.quiet,
-                                   smooth=args.smooth)
+                                   smooth=args.smooth, target=goal.spec)
         except (TableError, ValueError) as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             return 2

@@ -49,6 +49,29 @@ def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, r
     return rows
 
 
+def table_speeds(tables, n: int = 10 ** 6, repeats: int = 5) -> list[dict]:
+    """Uniform sampling time per table (best of ``repeats``, interleaved), ratio to the first."""
+    luts = {t: load_lut(t) for t in tables}
+    for lut in luts.values():
+        sample(1000, table=lut)
+    best = {t: np.inf for t in tables}
+    for k in range(repeats):
+        for t, lut in luts.items():
+            best[t] = min(best[t], _best(lambda: sample(n, seed=1 + k, table=lut), 1))
+    base = best[tables[0]]
+    return [{"table": t, "target": luts[t].meta.get("target", "?"),
+             "keying": luts[t].meta.get("keying", "?"), "n": n, "seconds": best[t],
+             "mpts_per_s": n / best[t] / 1e6, "time_vs_first": best[t] / base} for t in tables]
+
+
+def print_table_rows(rows: list[dict]) -> None:
+    print(f"{'table':<12} {'target':<28} {'keying':<20} {'n':>8} {'seconds':>8} {'M pts/s':>8} "
+          f"{'x first':>8}")
+    for r in rows:
+        print(f"{r['table']:<12} {r['target'][:28]:<28} {r['keying']:<20} {r['n']:>8} "
+              f"{r['seconds']:>8.4f} {r['mpts_per_s']:>8.2f} {r['time_vs_first']:>8.3f}")
+
+
 def print_rows(rows: list[dict]) -> None:
     print(f"{'mode':<34} {'n':>9} {'seconds':>9} {'M pts/s':>8} {'numpy s':>9} {'ratio':>7}")
     for r in rows:

@@ -145,6 +145,10 @@ def cmd_bench(args) -> None:
     if csv_out:
         keys = list(rows[0])
         save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
+    if args.tables:
+        from trihex.bench import print_table_rows, table_speeds
+        tables = [t.strip() for t in args.tables.split(",") if t.strip()]
+        print_table_rows(table_speeds(tables, repeats=max(args.repeats, 5)))
     if args.render:
         from trihex.bench import print_render_rows, render_overhead
         from trihex.render import RenderError
@@ -170,7 +174,8 @@ def _output_dir(path: str) -> Path:
 
 def _csv_list(text: str, valid, what: str) -> list[str]:
     items = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [t for t in items if t not in valid]
+    bad = [t for t in items if t not in valid
+           and not (what == "sampler" and t.startswith("trihex:") and len(t) > 7)]
     if bad or not items:
         raise CLIError(f"unknown {what} '{','.join(bad) or text}'; valid: {', '.join(valid)}")
     return items
@@ -236,7 +241,25 @@ def cmd_study_envmap(args) -> None:
     print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
 
 
+def cmd_study_targets(args) -> None:
+    from trihex.study_targets import fidelity_study
+    tables = [t.strip() for t in args.tables.split(",") if t.strip()]
+    if not tables:
+        raise CLIError("--tables expects comma-separated table names, e.g. step,ramp")
+    out = _output_dir(args.out)
+    rows = fidelity_study(out, tables=tables, n=args.n, seeds=args.seeds or 10,
+                          optimizer_seeds=args.optimizer_seeds, iterations=args.iterations,
+                          progress=not args.quiet)
+    print(f"{'table':<10} {'target':<36} {'RMS trihex':>10} {'RMS optim.':>10} {'ratio':>6}")
+    for r in rows:
+        print(f"{r['table']:<10} {r['target']:<36} {r['rms_trihex']:>10.4f} "
+              f"{r['rms_optimizer']:>10.4f} {r['ratio']:>6.2f}")
+    print(f"RMS over 0 < nu <= 2, N = {args.n}; wrote {out / 'targets.png'} and .csv")
+
+
 def cmd_study(args) -> None:
+    if args.what == "targets":
+        return cmd_study_targets(args)
     if args.what == "pixel":
         return cmd_study_pixel(args)
     if args.what == "envmap":
@@ -342,8 +365,11 @@ def make_parser() -> argparse.ArgumentParser:
                         "error spectra, and a bias check of trihex (z-scores). 'envmap': "
                         "environment maps through Mitsuba's envmap warp on a diffuse and a glossy "
                         "object, emitter sampling only and MIS, every sampler against cached "
-                        "references (CSV, MSE vs spp and vs time per map).")
-    st.add_argument("what", choices=["uniform", "integration", "pixel", "envmap"])
+                        "references (CSV, MSE vs spp and vs time per map). 'targets': radial "
+                        "spectra of tables built for general-noise targets (--tables) against "
+                        "the target curve and a direct PCF-matching optimization of the same N "
+                        "(RMS deviation over 0 < nu <= 2, ratio trihex / optimizer).")
+    st.add_argument("what", choices=["uniform", "integration", "pixel", "envmap", "targets"])
     st.add_argument("--out", default="results/study", help="output directory (default results/study)")
     st.add_argument("-n", type=_positive_int, default=4096, help="points (uniform study; default 4096)")
     st.add_argument("--max-n", type=_positive_int, default=16384,
@@ -351,7 +377,9 @@ def make_parser() -> argparse.ArgumentParser:
     st.add_argument("--seeds", type=_positive_int, default=None,
                     help="realizations / renders per point (default 10; pixel: 4)")
     st.add_argument("--scenes", default=None, help="pixel: comma-separated scenes (default all)")
-    st.add_argument("--samplers", default=None, help="pixel: comma-separated samplers (default all)")
+    st.add_argument("--samplers", default=None,
+                    help="pixel / envmap: comma-separated samplers (default all); trihex:TABLE "
+                    "is trihex with another offset table, e.g. trihex:step")
     st.add_argument("--spp", default="1,4,16,64,256", help="pixel: spp list (default 1,4,16,64,256)")
     st.add_argument("--res", type=_positive_int, default=None,
                     help="pixel / envmap: image size (default 128 / 96)")
@@ -361,6 +389,12 @@ def make_parser() -> argparse.ArgumentParser:
     st.add_argument("--bias-renders", type=int, default=16,
                     help="pixel / envmap: trihex renders of the bias check (default 16; 0 = off)")
     st.add_argument("--images", action="store_true", help="pixel: also write 16-spp PNGs")
+    st.add_argument("--tables", default="step,ramp",
+                    help="targets: comma-separated tables (default step,ramp)")
+    st.add_argument("--optimizer-seeds", type=_positive_int, default=10,
+                    help="targets: direct optimizations per table (default 10)")
+    st.add_argument("--iterations", type=_positive_int, default=300,
+                    help="targets: gradient steps of each direct optimization (default 300)")
     st.add_argument("--quiet", action="store_true")
     st.set_defaults(func=cmd_study)
 
@@ -375,6 +409,10 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--table", default=None)
     b.add_argument("--density", default=None, help="density image for the adaptive rows")
     b.add_argument("--csv", default=None)
+    b.add_argument("--tables", default=None,
+                   help="also time uniform sampling (n = 1e6, best of 5, interleaved) with each "
+                   "of these comma-separated tables, as ratios to the first (e.g. "
+                   "blue-type,step,ramp: is the runtime independent of the target?)")
     b.add_argument("--render", action="store_true",
                    help="also time 256^2, 64 spp renders (path_box, and env_diffuse = envmap "
                    "warp) with trihex against Mitsuba's independent sampler (llvm_ad_rgb)")

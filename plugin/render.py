@@ -50,13 +50,30 @@ def use_variant(variant: str = DEFAULT_VARIANT):
 
 
 def load_scene(name: str, sampler: str, spp: int, res: int, **params):
-    """Load ``scenes/NAME.xml`` with the sampler type, spp and resolution substituted."""
+    """Load ``scenes/NAME.xml`` with the sampler type, spp and resolution substituted.
+
+    ``sampler`` 'trihex:TABLE' is the trihex sampler reading offset table TABLE (e.g.
+    'trihex:step'); its ``table`` property is added to the scene's sampler element.
+    """
     import mitsuba as mi
     path = scenes_dir() / f"{name}.xml"
     if not path.is_file():
         raise RenderError(f"unknown scene '{name}' (no {path}); valid: {', '.join(SCENES)}")
-    return mi.load_file(str(path), sampler=sampler, spp=spp, res=res,
-                        **{k: str(v) for k, v in params.items()})
+    kind, _, table = sampler.partition(":")
+    values = dict(sampler=kind, spp=spp, res=res, **{k: str(v) for k, v in params.items()})
+    if not table:
+        return mi.load_file(str(path), **values)
+    if kind != "trihex":
+        raise RenderError(f"sampler '{sampler}': only trihex takes a table (trihex:TABLE)")
+    xml = path.read_text()
+    count = '<integer name="sample_count" value="$spp"/>'
+    if count not in xml:
+        raise RenderError(f"scene {path} has no '{count}' sampler line to attach a table to")
+    xml = xml.replace(count, f'{count}<string name="table" value="{table}"/>')
+    resolver = mi.Thread.thread().file_resolver()
+    if str(path.parent) not in [str(p) for p in resolver]:
+        resolver.prepend(str(path.parent))
+    return mi.load_string(xml, **values)
 
 
 def render(scene, spp: int, seed: int) -> tuple[np.ndarray, float]:

@@ -109,7 +109,8 @@ def pixel_study(out: Path, scenes=tuple(rd.SCENES), spps=(1, 4, 16, 64, 256), se
                     err = img - ref
                     rows.append({"scene": scene_name, "sampler": label, "spp": spp, "seed": k,
                                  "mse": float(np.mean(err ** 2)), "seconds": sec})
-                    if k == 0 and spp == 16 and label in ("independent", "multijitter", "trihex"):
+                    if k == 0 and spp == 16 and (label in ("independent", "multijitter")
+                                                    or label.startswith("trihex")):
                         spectra[(scene_name, label)] = radial_error_spectrum(err)
                         if images:
                             save_png(out / "images" / f"{scene_name}_{label}_16spp.png", img)
@@ -197,7 +198,7 @@ def charts(out: Path, rows: list[dict], spectra: dict, scenes) -> None:
         for lab in ("independent", "multijitter", "trihex"):
             if (scene_name, lab) in spectra:
                 f, p = spectra[(scene_name, lab)]
-                ax_s.semilogy(f, p, color=COLORS[lab], label=lab)
+                ax_s.semilogy(f, p, color=COLORS.get(lab, "k"), label=lab)
         ax_spp.set_title(f"{scene_name}: MSE vs spp")
         ax_spp.set_xlabel("samples per pixel")
         ax_t.set_title("MSE vs render time")
