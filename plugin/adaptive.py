@@ -24,6 +24,24 @@ from trihex.uniform import _NEED, _SLACK
 
 _LAM = hx.LAMBDA
 MAX_LEVEL = 14
+CHUNK = 1 << 15                 # final tiles per block (their children stay in cache)
+
+
+def _unit_xy(u: np.ndarray) -> np.ndarray:
+    """Complex unit-square positions -> (..., 2) clipped into [0, 1)."""
+    xy = np.empty(u.shape + (2,))
+    np.clip(u.real, 0, np.nextafter(1, 0), out=xy[..., 0])
+    np.clip(u.imag, 0, np.nextafter(1, 0), out=xy[..., 1])
+    return xy
+
+
+def _emit(f, kz_f, rho, slot, pslot, states, lut: Lut, pl, level: int) -> np.ndarray:
+    """Unit positions of the kept children of final tiles ``f`` (dither-key rule)."""
+    frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
+    keep = np.arange(_LAM)[None, :] + frac[:, None] < np.minimum(rho, COLUMNS)
+    column = np.clip(keep.sum(axis=1) - 1, 0, COLUMNS - 1)
+    ti, si = np.nonzero(keep)
+    return pl.to_unit(kz_f[ti, si] + lut.lookup(states[f[ti]], si, column[ti]), level + 1)
 
 
 def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
@@ -45,37 +63,51 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
     for level in range(max_level + 1):
         if len(types) == 0:
             break
-        # children's complex centroids straight from the parents' anchors (integer anchors
-        # only for the tiles that are refined further)
-        kz = (hx.ALPHA_C * hx.to_complex(anchors))[:, None] + rules.child_position[types]
-        ku = pl.to_unit(kz, level + 1)
-        xy = np.empty(ku.shape + (2,))
-        np.clip(ku.real, 0, np.nextafter(1, 0), out=xy[..., 0])
-        np.clip(ku.imag, 0, np.nextafter(1, 0), out=xy[..., 1])
-        xy = xy.reshape(-1, 2)
         area = area0 / _LAM ** level
         half = 0.5 * np.sqrt(area / _LAM)                                   # child footprint
-        mean, upper = density.box_stats(xy, half)
-        rho = (rho_scale * area) * mean.reshape(-1, _LAM)
-        cmax = (rho_scale * area) * upper.reshape(-1, _LAM).max(axis=1)
-        final = (cmax <= COLUMNS) | (level == max_level)
-        if final.any():
+        if density.box_max is not None:
+            # images: one max-pyramid bound per tile (its limit region plus a child box)
+            # decides refinement; children are only looked at in final tiles, in chunks
+            pu = pl.to_unit(hx.to_complex(anchors) + rules.centroid[types], level)
+            bound = density.box_max(_unit_xy(pu), TILE_REACH * s0 / 37.0 ** (level / 2) + half)
+            cmax = (rho_scale * area) * bound
+            final = (cmax <= COLUMNS) | (level == max_level)
+            f_all = np.nonzero(final & (cmax > 0))[0]
+            for c in range(0, len(f_all), CHUNK):
+                f = f_all[c:c + CHUNK]
+                # child i can be kept only if i < rho_i <= cmax: look at those children only
+                need = np.minimum(np.ceil(cmax[f]), _LAM).astype(np.int64)
+                ti = np.repeat(np.arange(len(f)), need)
+                si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
+                kz = (hx.ALPHA_C * hx.to_complex(anchors[f[ti]])
+                      + rules.child_position[types[f[ti]], si])
+                rho = (rho_scale * area) * density.box_mean(_unit_xy(pl.to_unit(kz, level + 1)),
+                                                            half)
+                frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
+                keep = si + frac[ti] < np.minimum(rho, COLUMNS)
+                column = np.clip(np.bincount(ti[keep], minlength=len(f)) - 1, 0, COLUMNS - 1)
+                tk, sk = ti[keep], si[keep]
+                out.append(pl.to_unit(kz[keep] + lut.lookup(states[f[tk]], sk, column[tk]),
+                                      level + 1))
+        else:
+            # callables: the children's values are both the refinement test and the means
+            kz = (hx.ALPHA_C * hx.to_complex(anchors))[:, None] + rules.child_position[types]
+            mean, upper = density.box_stats(_unit_xy(pl.to_unit(kz, level + 1)).reshape(-1, 2),
+                                            half)
+            cmax = (rho_scale * area) * upper.reshape(-1, _LAM).max(axis=1)
+            final = (cmax <= COLUMNS) | (level == max_level)
             f = np.nonzero(final & (cmax > 0))[0]
-            frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
-            keep = np.arange(_LAM)[None, :] + frac[:, None] < np.minimum(rho[f], COLUMNS)
-            kept = keep.sum(axis=1)
-            column = np.clip(kept - 1, 0, COLUMNS - 1)
-            ti, si = np.nonzero(keep)
-            z = kz[f[ti], si] + lut.lookup(states[f[ti]], si, column[ti])
-            out.append(pl.to_unit(z, level + 1))
+            out.append(_emit(f, kz[f], (rho_scale * area) * mean.reshape(-1, _LAM)[f], slot,
+                             pslot, states, lut, pl, level))
         go = np.nonzero(~final)[0]
         if len(go) == 0:
             break
         kids, ktypes = rules.subdivide(anchors[go], types[go])
-        kid_state = (lut.state_trans[np.repeat(states[go], _LAM), np.tile(np.arange(_LAM), len(go))]
-                     if lut.state_trans is not None else ktypes)
+        kid_state = (lut.state_trans[states[go]].ravel() if lut.state_trans is not None
+                     else ktypes)
         reach = TILE_REACH * s0 / 37.0 ** ((level + 1) / 2)
-        alive = _in_window(ku[go].ravel(), reach)
+        alive = _in_window(pl.to_unit(hx.to_complex(kids) + rules.centroid[ktypes], level + 1),
+                           reach)
         anchors, types, states = kids[alive], ktypes[alive], kid_state[alive]
         pslot = np.repeat(slot[go], _LAM)[alive]
         slot = np.tile(np.arange(_LAM), len(go))[alive]

@@ -80,11 +80,15 @@ class Density:
     half-size h centred at xy. An image answers from a mean pyramid (the level whose pixel
     matches the box; unbiased over random placements) and a max pyramid (the 2x2 cells
     covering the box: a true upper bound); a callable falls back to its value at the centre.
+    ``box_max(xy, h)`` and ``box_mean(xy, h)`` (images only, else None) are the two halves,
+    so a whole tile can be bounded before its children are looked at.
     """
     evaluate: Callable[[np.ndarray], np.ndarray]
     box_stats: BoxQuery
     mean: float
     name: str
+    box_max: Callable[[np.ndarray, float], np.ndarray] | None = None
+    box_mean: Callable[[np.ndarray, float], np.ndarray] | None = None
 
 
 def _pyramids(img: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -108,27 +112,37 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
     means, maxes = _pyramids(img)
     top = len(means) - 1
 
+    flat = img.ravel()
+
     def evaluate(xy: np.ndarray) -> np.ndarray:
         col = np.clip((xy[:, 0] * w).astype(np.int64), 0, w - 1)
         row = np.clip((xy[:, 1] * h).astype(np.int64), 0, h - 1)
-        return img[row, col]
+        return flat.take(row * w + col)
 
-    def box_stats(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+    def box_mean(xy: np.ndarray, half: float) -> np.ndarray:
         span = 2 * half * max(w, h)                          # box size in level-0 pixels
         m = int(np.clip(np.floor(np.log2(max(span, 1.0))), 0, top))
         lev = means[m]
-        col = np.clip((xy[:, 0] * w).astype(np.int64) >> m, 0, lev.shape[1] - 1)
-        row = np.clip((xy[:, 1] * h).astype(np.int64) >> m, 0, lev.shape[0] - 1)
-        mean = lev[row, col]
-        mx_lev = min(m + 1, top)                               # cells >= box: 2x2 cover it
-        mxa = maxes[mx_lev]
-        x0 = np.clip(((xy[:, 0] - half) * w).astype(np.int64) >> mx_lev, 0, mxa.shape[1] - 1)
-        x1 = np.clip(((xy[:, 0] + half) * w).astype(np.int64) >> mx_lev, 0, mxa.shape[1] - 1)
-        y0 = np.clip(((xy[:, 1] - half) * h).astype(np.int64) >> mx_lev, 0, mxa.shape[0] - 1)
-        y1 = np.clip(((xy[:, 1] + half) * h).astype(np.int64) >> mx_lev, 0, mxa.shape[0] - 1)
-        upper = np.maximum(np.maximum(mxa[y0, x0], mxa[y0, x1]), np.maximum(mxa[y1, x0], mxa[y1, x1]))
-        return mean, upper
-    return Density(evaluate=evaluate, box_stats=box_stats, mean=float(img.mean()), name=name)
+        lh, lw = lev.shape
+        # floor(x W / 2^m) as one multiply (xy in [0, 1): the clip only guards rounding)
+        col = np.minimum((xy[:, 0] * (w / 2 ** m)).astype(np.int64), lw - 1)
+        row = np.minimum((xy[:, 1] * (h / 2 ** m)).astype(np.int64), lh - 1)
+        return lev.ravel().take(row * lw + col)
+
+    def box_max(xy: np.ndarray, half: float) -> np.ndarray:
+        span = 2 * half * max(w, h)
+        m = min(int(np.clip(np.floor(np.log2(max(span, 1.0))), 0, top)) + 1, top)
+        mxa = maxes[m]                                       # cells >= box: 2x2 cover it
+        x0 = np.clip(((xy[:, 0] - half) * w).astype(np.int64) >> m, 0, mxa.shape[1] - 1)
+        x1 = np.clip(((xy[:, 0] + half) * w).astype(np.int64) >> m, 0, mxa.shape[1] - 1)
+        y0 = np.clip(((xy[:, 1] - half) * h).astype(np.int64) >> m, 0, mxa.shape[0] - 1)
+        y1 = np.clip(((xy[:, 1] + half) * h).astype(np.int64) >> m, 0, mxa.shape[0] - 1)
+        return np.maximum(np.maximum(mxa[y0, x0], mxa[y0, x1]), np.maximum(mxa[y1, x0], mxa[y1, x1]))
+
+    def box_stats(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+        return box_mean(xy, half), box_max(xy, half)
+    return Density(evaluate=evaluate, box_stats=box_stats, mean=float(img.mean()), name=name,
+                   box_max=box_max, box_mean=box_mean)
 
 
 def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> Density:

@@ -84,3 +84,35 @@ def test06_state_builds_refuse_bad_sources(tmp_path):
                           "--base", "blue", "--top", "10", "--out", str(out)],
                          capture_output=True, text=True)
     assert res.returncode == 2 and "state-keyed" in res.stderr and not out.exists()
+
+
+def test07_general_target_lut_build(tmp_path):
+    """A tiny tied PCF-matching build: the table carries its target and samples."""
+    from trihex.lut import load_lut
+    from trihex.sampling import sample
+    from trihex.study_targets import table_target
+    from trihex_builder import lut as L
+    out = tmp_path / "step.npz"
+    rep = L.build_lut(out, target="step:nu0=0.4", patches=1, iterations=3, core=2000,
+                      min_core=100, workers=2, progress=False)
+    assert rep["pcf_energy_ratio_median"] < 1.0              # accepted steps only lower E
+    lut = load_lut(out)
+    assert lut.meta["target"] == "step:nu0=0.4" and "pcf" in lut.meta["optimizer"]
+    assert table_target(str(out)).power_at(np.array([0.3, 0.5])).tolist() == [0.0, 1.0]
+    pts = sample(777, seed=2, table=out)
+    assert pts.shape == (777, 2) and pts.min() >= 0 and pts.max() < 1
+
+
+def test08_general_target_cli_errors(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("nu,P\n0,0\n0.5,-1\n1,1\n2,1\n")
+    cases = [(["--target", "step:nu0=0.7"], "packing limit"),
+             (["--target", f"radial:{tmp_path}/none.csv"], "not found"),
+             (["--target", f"radial:{bad}"], "negative power"),
+             (["--target", "step", "--states", "full"], "--states type")]
+    for extra, words in cases:
+        res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "lut", "--out",
+                              str(tmp_path / "x.npz"), "--quiet"] + extra,
+                             capture_output=True, text=True)
+        assert res.returncode == 2 and words in res.stderr and "Traceback" not in res.stderr
+        assert not (tmp_path / "x.npz").exists()
