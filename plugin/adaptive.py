@@ -1,11 +1,13 @@
 """Adaptive sampling of a density on [0,1)^2 (paper Sec. 4.3), expected total count n.
 
-Level by level from the root, each active tile T looks at its 37 children: rho_i is the
-density averaged over child i's footprint (a box of the child's area at its centroid;
-images answer from a mean pyramid), and an upper bound of the density over that box
-(images: a max pyramid) decides refinement. With A_T its area, T becomes a
-final parent once that bound times A_T is <= 36 (fewer than 36 of its 37 children would
-be kept at the densest child), or at the depth guard. Child i of a final parent is kept when its dither key
+Level by level from the root: rho_i is the density averaged over child i's footprint (a
+box of the child's area at its centroid; images answer from a mean pyramid), and an upper
+bound of the density over the tile decides refinement (images: the max pyramid over a box
+holding the tile's limit region and its children's boxes, one query per tile; callables:
+the largest child value). With A_T its area, T becomes a final parent once that bound
+times A_T is <= 36 (fewer than 36 of its 37 children would be kept at the densest child),
+or at the depth guard. Only children with slot < bound * A_T can be kept, so only those
+are evaluated. Child i of a final parent is kept when its dither key
 rank_i + slot_T/37 + parentslot_T/37^2 (uniform in [0, 37)) is below c_i = rho_i * A_T:
 for a constant density this keeps a rank prefix of c_T children (the paper's rule), and
 in general E[keep_i] = c_i / 37 exactly, so the expected total is the midpoint rule of
