@@ -250,11 +250,14 @@ def cmd_study_targets(args) -> None:
     rows = fidelity_study(out, tables=tables, n=args.n, seeds=args.seeds or 10,
                           optimizer_seeds=args.optimizer_seeds, iterations=args.iterations,
                           progress=not args.quiet)
-    print(f"{'table':<10} {'target':<36} {'RMS trihex':>10} {'RMS optim.':>10} {'ratio':>6}")
+    print(f"{'table':<10} {'target':<36} {'RMS trihex':>10} {'RMS optim.':>10} {'ratio':>6}"
+          f" {'(nu > 0.25)':>18}")
     for r in rows:
         print(f"{r['table']:<10} {r['target']:<36} {r['rms_trihex']:>10.4f} "
-              f"{r['rms_optimizer']:>10.4f} {r['ratio']:>6.2f}")
-    print(f"RMS over 0 < nu <= 2, N = {args.n}; wrote {out / 'targets.png'} and .csv")
+              f"{r['rms_optimizer']:>10.4f} {r['ratio']:>6.2f} {r['rms_trihex_above_low']:>6.3f} "
+              f"{r['rms_optimizer_above_low']:>6.3f} {r['ratio_above_low']:>4.2f}")
+    print(f"RMS of radial power - target over 0 < nu <= 2 (and 0.25 < nu <= 2), N = {args.n}; "
+          f"wrote {out / 'targets.png'} and .csv")
 
 
 def cmd_study(args) -> None:

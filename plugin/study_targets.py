@@ -4,7 +4,8 @@ against the direct optimizer's own point sets of the same N.
 For every table built for a general-noise target, the radial power of N-point trihex sets
 (averaged over seeds) and of direct PCF-matching optimizations on the torus (from white
 noise, trihex.pairforce) are compared with the target curve: RMS deviation over
-0 < nu <= 2 and the ratio trihex / optimizer.
+0 < nu <= 2 and the ratio trihex / optimizer, and the same over 0.25 < nu <= 2 (a local
+optimizer started from white noise keeps power at the lowest frequencies, like Lloyd).
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from trihex.targets import Target, from_arrays
 from trihex.tiling import resolve_table
 
 NU_RMS = 2.0
+NU_LOW = 0.25          # second RMS without the lowest frequencies (white-noise starts keep power there)
 
 
 def table_target(table: str) -> Target:
@@ -43,11 +45,13 @@ def target_radial(target: Target, spec: sp.Spectrum, nu_max: float) -> np.ndarra
     return sp.radial(t, nu_max=nu_max)[1]
 
 
-def rms_deviation(spec: sp.Spectrum, target: Target, nu_max: float = NU_RMS) -> float:
-    """RMS of (radial power - target) over annuli with 0 < nu <= nu_max."""
+def rms_deviation(spec: sp.Spectrum, target: Target, nu_max: float = NU_RMS,
+                  nu_min: float = 0.0) -> float:
+    """RMS of (radial power - target) over annuli with nu_min < nu <= nu_max."""
     nu, mean, _ = sp.radial(spec, nu_max=nu_max)
     tgt = target_radial(target, spec, nu_max)
-    return float(np.sqrt(np.mean((mean - tgt) ** 2)))
+    sel = nu > nu_min
+    return float(np.sqrt(np.mean((mean[sel] - tgt[sel]) ** 2)))
 
 
 def fidelity_study(out: Path, tables=("step", "ramp"), n: int = 4096, seeds: int = 10,
@@ -73,9 +77,13 @@ def fidelity_study(out: Path, tables=("step", "ramp"), n: int = 4096, seeds: int
         spec_t = sp.periodogram(tri, nu_max=2.5)
         spec_o = sp.periodogram(opt, nu_max=2.5)
         rms_t, rms_o = rms_deviation(spec_t, target), rms_deviation(spec_o, target)
+        hi_t = rms_deviation(spec_t, target, nu_min=NU_LOW)
+        hi_o = rms_deviation(spec_o, target, nu_min=NU_LOW)
         rows.append({"table": table, "target": target.spec, "n": n, "seeds": seeds,
                      "optimizer_seeds": optimizer_seeds, "rms_trihex": rms_t,
-                     "rms_optimizer": rms_o, "ratio": rms_t / rms_o})
+                     "rms_optimizer": rms_o, "ratio": rms_t / rms_o,
+                     "rms_trihex_above_low": hi_t, "rms_optimizer_above_low": hi_o,
+                     "ratio_above_low": hi_t / hi_o})
         ax = axes[row]
         ax[0].plot(tri[0][:, 0], tri[0][:, 1], "k.", ms=1.5)
         ax[0].set_xlim(0, 0.35), ax[0].set_ylim(0, 0.35), ax[0].set_aspect("equal")
@@ -90,8 +98,8 @@ def fidelity_study(out: Path, tables=("step", "ramp"), n: int = 4096, seeds: int
                    label="target")
         ax[3].set_ylim(0, max(2.0, 1.2 * float(target.power.max())))
         ax[3].legend(fontsize=8)
-        ax[3].set_title(f"radial power, RMS ratio trihex/optimizer {rms_t / rms_o:.2f}",
-                        fontsize=9)
+        ax[3].set_title(f"radial power; RMS trihex/optimizer {rms_t / rms_o:.2f} "
+                        f"({hi_t / hi_o:.2f} for nu > {NU_LOW:g})", fontsize=8)
     bar.close()
     fig.suptitle(f"Target fidelity, N = {n}: trihex ({seeds} seeds) vs direct PCF-matching "
                  f"optimizer ({optimizer_seeds} seeds, {iterations} iterations, from white noise)",

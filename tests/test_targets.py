@@ -109,3 +109,23 @@ def test_torus_optimizer_reaches_a_step_target():
     assert sp.band_power(spec, 0.15, 0.4) < 0.25          # white noise: 1
     assert 0.8 < sp.band_power(spec, 0.6, 1.5) < 1.2
     assert pts.min() >= 0 and pts.max() < 1
+
+
+def test_committed_target_tables_follow_their_targets(tmp_path):
+    """The committed step / ramp tables: spectrum closer to their own target than blue noise,
+    a figure and CSV from the targets study, and a clear error for a table without target."""
+    from trihex.sampling import sample
+    from trihex.study_targets import fidelity_study, rms_deviation, table_target
+    from trihex.tablefile import TableError
+    for name in ("step", "ramp"):
+        target = table_target(name)
+        own = sp.periodogram([sample(1024, seed=s, table=name) for s in range(4)], nu_max=2.2)
+        blue = sp.periodogram([sample(1024, seed=s, table="blue-type") for s in range(4)],
+                              nu_max=2.2)
+        assert rms_deviation(own, target) < 0.8 * rms_deviation(blue, target)
+    rows = fidelity_study(tmp_path, tables=("step",), n=256, seeds=2, optimizer_seeds=1,
+                          iterations=10, progress=False)
+    assert np.isfinite(rows[0]["ratio"]) and rows[0]["target"] == "step:nu0=0.45"
+    assert (tmp_path / "targets.png").stat().st_size > 0 and (tmp_path / "targets.csv").exists()
+    with pytest.raises(TableError, match="no target curve"):
+        table_target("blue")
