@@ -178,8 +178,10 @@ def summarize(rows: list[dict]) -> dict:
 def charts(out: Path, rows: list[dict], spectra: dict, scenes) -> None:
     from trihex.figures import save_figure
     summ = summarize(rows)
-    labels = sorted({r["sampler"] for r in rows}, key=lambda s: list(COLORS).index(s)
-                    if s in COLORS else 99)
+    labels = sorted({r["sampler"] for r in rows}, key=lambda s: (list(COLORS).index(s)
+                    if s in COLORS else 99, s))
+    extra = iter(("tab:orange", "tab:brown", "tab:pink", "tab:cyan", "k"))
+    color = {lab: COLORS.get(lab) or next(extra, "k") for lab in labels}
     fig, axes = plt.subplots(3, len(scenes), figsize=(4.2 * len(scenes), 11), squeeze=False)
     for j, scene_name in enumerate(scenes):
         ax_spp, ax_t, ax_s = axes[0, j], axes[1, j], axes[2, j]
@@ -191,14 +193,14 @@ def charts(out: Path, rows: list[dict], spectra: dict, scenes) -> None:
             spp = [p for p, _ in pts]
             mse = [v["mse"] for _, v in pts]
             sec = [v["seconds"] for _, v in pts]
-            style = dict(color=COLORS.get(lab, "k"), marker="o", ms=3,
+            style = dict(color=color[lab], marker="o", ms=3,
                          lw=2 if lab.startswith("trihex") else 1)
             ax_spp.loglog(spp, mse, label=lab, **style)
             ax_t.loglog(sec, mse, label=lab, **style)
-        for lab in ("independent", "multijitter", "trihex"):
+        for lab in labels:
             if (scene_name, lab) in spectra:
                 f, p = spectra[(scene_name, lab)]
-                ax_s.semilogy(f, p, color=COLORS.get(lab, "k"), label=lab)
+                ax_s.semilogy(f, p, color=color[lab], label=lab)
         ax_spp.set_title(f"{scene_name}: MSE vs spp")
         ax_spp.set_xlabel("samples per pixel")
         ax_t.set_title("MSE vs render time")
@@ -208,6 +210,7 @@ def charts(out: Path, rows: list[dict], spectra: dict, scenes) -> None:
         for ax in (ax_spp, ax_t):
             ax.set_ylabel("MSE")
             ax.grid(True, which="both", alpha=0.3)
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax_s.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     axes[2, 0].legend(fontsize=8)
