@@ -70,7 +70,7 @@ def load_scene(name: str, sampler: str, spp: int, res: int, **params):
     if count not in xml:
         raise RenderError(f"scene {path} has no '{count}' sampler line to attach a table to")
     xml = xml.replace(count, f'{count}<string name="table" value="{table}"/>')
-    resolver = mi.Thread.thread().file_resolver()
+    resolver = mi.file_resolver()
     if str(path.parent) not in [str(p) for p in resolver]:
         resolver.prepend(str(path.parent))
     return mi.load_string(xml, **values)

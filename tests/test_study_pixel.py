@@ -16,6 +16,7 @@ llvm_only = pytest.mark.skipif(not os.environ.get("DRJIT_LIBLLVM_PATH"),
     (["--samplers", "sobol"], "unknown sampler"),
     (["--spp", "4,x"], "--spp"),
     (["--spp", "0"], "--spp"),
+    (["--samplers", "trihex:"], "unknown sampler"),
 ])
 def test01_bad_arguments(tmp_path, args, message):
     res = run("study", "pixel", *args, "--out", str(tmp_path / "o"))
@@ -39,3 +40,18 @@ def test02_tiny_study_writes_csv_chart_and_bias(tmp_path):
     assert abs(bias["z_image"]) < 5
     mse = {(r["sampler"], r["spp"]): float(r["mse"]) for r in rows if r["seed"] == "0"}
     assert mse[("trihex", "16")] < mse[("independent", "16")]
+
+
+@llvm_only
+def test03_trihex_with_another_table(tmp_path):
+    """'trihex:TABLE' renders with that table; only trihex takes one; a missing table is named."""
+    from trihex import render as rd
+    rd.use_variant()
+    scene = rd.load_scene("aa_checker", "trihex:step", 4, 16)
+    assert "table='step'" in str(scene.sensors()[0].sampler())
+    img, _ = rd.render(scene, 4, seed=1)
+    assert 0.3 < img.mean() < 0.7
+    with pytest.raises(rd.RenderError, match="only trihex takes a table"):
+        rd.load_scene("aa_checker", "independent:step", 4, 16)
+    with pytest.raises(Exception, match="nosuch"):
+        rd.load_scene("aa_checker", "trihex:nosuch", 4, 16)
