@@ -81,8 +81,8 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                 need = np.minimum(np.ceil(cmax[f]), _LAM).astype(np.int64)
                 ti = np.repeat(np.arange(len(f)), need)
                 si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
-                kz = (hx.ALPHA_C * hx.to_complex(anchors[f[ti]])
-                      + rules.child_position[types[f[ti]], si])
+                kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
+                      + rules.child_position[types[f][ti], si])
                 rho = (rho_scale * area) * density.box_mean(_unit_xy(pl.to_unit(kz, level + 1)),
                                                             half)
                 frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
@@ -114,6 +114,6 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
         pslot = np.repeat(slot[go], _LAM)[alive]
         slot = np.tile(np.arange(_LAM), len(go))[alive]
     u = np.concatenate(out) if out else np.zeros(0, complex)
-    inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
-    pts = np.stack([u.real[inside], u.imag[inside]], axis=-1)
-    return pts[density.evaluate(pts) > 0]
+    xy = u.view(np.float64).reshape(-1, 2)           # (re, im) pairs: no copy
+    pts = xy[((xy >= 0) & (xy < 1)).all(axis=1)]
+    return pts if density.positive else pts[density.evaluate(pts) > 0]

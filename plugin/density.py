@@ -89,6 +89,7 @@ class Density:
     name: str
     box_max: Callable[[np.ndarray, float], np.ndarray] | None = None
     box_mean: Callable[[np.ndarray, float], np.ndarray] | None = None
+    positive: bool = False                 # > 0 everywhere (no zero-density region to drop)
 
 
 def _pyramids(img: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -117,7 +118,9 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
     def evaluate(xy: np.ndarray) -> np.ndarray:
         col = np.clip((xy[:, 0] * w).astype(np.int64), 0, w - 1)
         row = np.clip((xy[:, 1] * h).astype(np.int64), 0, h - 1)
-        return flat.take(row * w + col)
+        row *= w
+        row += col
+        return flat.take(row)
 
     def box_mean(xy: np.ndarray, half: float) -> np.ndarray:
         span = 2 * half * max(w, h)                          # box size in level-0 pixels
@@ -142,7 +145,7 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
     def box_stats(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
         return box_mean(xy, half), box_max(xy, half)
     return Density(evaluate=evaluate, box_stats=box_stats, mean=float(img.mean()), name=name,
-                   box_max=box_max, box_mean=box_mean)
+                   box_max=box_max, box_mean=box_mean, positive=bool(img.min() > 0))
 
 
 def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> Density:

@@ -56,7 +56,10 @@ class Lut:
 
     def lookup(self, parent_key: np.ndarray, slot: np.ndarray, column: np.ndarray) -> np.ndarray:
         """Complex offsets (child-level units) for children of parents with these keys."""
-        return self.offsets[self.key_of_state[parent_key], slot, column]
+        flat = self.key_of_state[parent_key] * (37 * COLUMNS)
+        flat += slot * COLUMNS
+        flat += column
+        return self.offsets.reshape(-1).take(flat)
 
 
 def raw_lut(tiling: Tiling) -> Lut:
