@@ -229,6 +229,9 @@ def build_lut(out: str | Path, tiling: str | Path | None = None, seed: int = 0, 
         e = np.array([res["energy"] for res in results.values()])
         report["pcf_energy_ratio_median"] = float(np.median(e[:, 1] / e[:, 0]))
     optimizer = (f"tied-pcf-matching (cut {PCF_CUT:g} spacings)" if extra else "tied-lloyd")
+    if not goal.isotropic:
+        # offsets live in the lattice frame: the runtime must not rotate the tiling
+        report["orientation"] = "fixed"
     meta = {"kind": "lut", "target": goal.spec, "optimizer": optimizer, "keying": "type",
             "parameters": {"patches": patches, "level": level, "core": core, "min_core": min_core,
                            "iterations": iterations, "dtype": dtype,

@@ -54,6 +54,11 @@ class Lut:
             cache["table"] = by_col
         return cache["table"], cache["folded"]
 
+    @property
+    def fixed_orientation(self) -> bool:
+        """Anisotropic tables: offsets hold in the lattice frame, so no random rotation."""
+        return self.meta.get("report", {}).get("orientation") == "fixed"
+
     def lookup(self, parent_key: np.ndarray, slot: np.ndarray, column: np.ndarray) -> np.ndarray:
         """Complex offsets (child-level units) for children of parents with these keys."""
         flat = self.key_of_state[parent_key] * (37 * COLUMNS)

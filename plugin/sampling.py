@@ -26,5 +26,10 @@ def sample(n: int, seed: int | None = 0, table: str | os.PathLike | Lut | None =
         raise ValueError(f"n must be a positive integer, got {n!r}")
     lut = table if isinstance(table, Lut) else load_lut(table)
     if density is not None:
+        if lut.fixed_orientation:
+            raise ValueError("an anisotropic table supports uniform sampling only (each "
+                             "subdivision level turns the lattice frame by arg(alpha)); use an "
+                             "isotropic table for adaptive sampling")
         return sample_adaptive(int(n), as_density(density), lut, seed)
-    return sample_uniform(int(n), lut, seed)
+    # anisotropic tables keep the lattice frame's orientation (translation stays random)
+    return sample_uniform(int(n), lut, seed, rotation=0.0 if lut.fixed_orientation else None)

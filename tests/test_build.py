@@ -116,3 +116,18 @@ def test08_general_target_cli_errors(tmp_path):
                              capture_output=True, text=True)
         assert res.returncode == 2 and words in res.stderr and "Traceback" not in res.stderr
         assert not (tmp_path / "x.npz").exists()
+
+
+def test09_anisotropic_tables_keep_their_orientation(tmp_path):
+    """An aniso table is sampled without random rotation; adaptive sampling refuses it."""
+    from trihex.lut import load_lut
+    from trihex.sampling import sample
+    from trihex_builder import lut as L
+    out = tmp_path / "aniso.npz"
+    L.build_lut(out, target="aniso:ratio=1.5,angle=30,nu0=0.4", patches=1, iterations=2,
+                core=2000, min_core=100, workers=2, progress=False)
+    assert load_lut(out).fixed_orientation and not load_lut("step").fixed_orientation
+    a, b = sample(500, seed=1, table=out), sample(500, seed=2, table=out)
+    assert a.shape == b.shape == (500, 2) and not np.array_equal(a, b)
+    with pytest.raises(ValueError, match="uniform sampling only"):
+        sample(500, seed=1, table=out, density=lambda xy: xy[:, 0])
