@@ -92,12 +92,11 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
             zz += rules.child_position[d.types[r], :COLUMNS]
         zz *= a
         zz += base[r]
-        x, y = zz.real, zz.imag
-        ok = x >= 0
-        ok &= x < 1
-        ok &= y >= 0
-        ok &= y < 1
-        return zz, ok
+        v = zz.view(np.float64)                  # contiguous (re, im) pairs
+        ok = v >= 0
+        ok &= v < 1
+        ok = ok.reshape(zz.shape + (2,))
+        return zz, ok[..., 0] & ok[..., 1]
 
     thr = c
     column = np.clip(np.ceil(thr - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
