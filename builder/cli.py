@@ -49,8 +49,9 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                      "points:FILE.npy (spectrum of an (N,2) set) | aniso:ratio=1.5,angle=0,nu0=0.45. "
                      "Non-blue targets: tied PCF matching, --states type only")
     lut.add_argument("--quick", action="store_true",
-                     help="type: 2 patches, 20 iterations per column (general targets: ~11 "
-                     "min on 2 cores instead of ~22; rougher, see README)")
+                     help="type: fewer patches and iterations per column: 2 and 20 for "
+                     "general targets (~11 min on 2 cores instead of ~22; rougher, see README), "
+                     "2 and 8 for blue (not timed)")
     lut.add_argument("--states", default="type", choices=["type", "full", "compressed"],
                      help="what the offsets are keyed by: 'type' (407 x 37 x 36, tied Lloyd; "
                      "default), 'full' (structural states, per-state Lloyd on ring patches "
