@@ -1,0 +1,131 @@
+"""Adaptive trihex sampling with an exactly known intensity (for unbiased estimators).
+
+``sample_adaptive`` (paper Sec. 4.3) decides per tile from the density near the children's
+centroids and interpolates offsets across rank columns, so the intensity of its points (the
+expected number per unit area over random placements) is the density only up to a
+tile-scale blur. An estimator sum f(x_i) / lambda(x_i) (Campbell) needs lambda exactly;
+here every decision is a function of the candidate's own final position:
+
+* candidates are the children of every tile of every level near the window; child i of a
+  tile at level l sits at centroid + D[state, i, column i] (a fixed, structural offset), and
+  rho_l(x) = n / mean * A_l * density(x) is its parent's expected kept count at that point;
+* it is kept iff rho_l(x) is in the band (36/37, 36] (at the top level [0, 36], at the depth
+  guard (36/37, inf) capped at 36) and its key i + (slot + (parentslot + u) / 37) / 37,
+  u ~ U[0, 1), is below rho_l(x). Each x has exactly one level in the band, and under a
+  uniformly random placement (root placed ``EXTRA_LEVELS`` above the coarsest sampling
+  level, uniform translation and rotation) the key of the candidates at x is uniform on
+  [0, 37), independent of x. Hence intensity(x) = rho_l(x) / A_l = n * density(x) / mean,
+  except where the depth guard caps it (``intensity``).
+
+Only image densities (max pyramids) are supported: the refinement bound must be a true
+upper bound for the exactness argument. The price is a random count (expected n).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trihex import hexlattice as hx
+from trihex.adaptive import MAX_LEVEL, _unit_xy
+from trihex.density import Density, DensityError
+from trihex.lut import COLUMNS, Lut
+from trihex.tiling import TILE_REACH, _in_window, place
+from trihex.uniform import _NEED, _SLACK
+
+_LAM = hx.LAMBDA
+EXTRA_LEVELS = 2            # root levels above the coarsest one: near-uniform window position
+CHUNK = 1 << 15
+
+
+@dataclass(frozen=True)
+class ExactSampler:
+    """Sampling plan for one density and expected count: points and their intensity."""
+    n: float
+    density: Density
+    lut: Lut
+    max_level: int = MAX_LEVEL
+
+    def __post_init__(self):
+        if self.density.box_max is None:
+            raise DensityError("exact adaptive sampling needs an image density (EXR, PNG, .npy "
+                               "or an array); tabulate the callable on a grid first")
+        if not np.isfinite(self.n) or self.n <= 0:
+            raise DensityError(f"expected count must be > 0 (got {self.n})")
+
+    @property
+    def _s0(self) -> float:
+        return _SLACK * _NEED / self.lut.tiling.irregular.root_radius
+
+    def _area(self, level: int) -> float:
+        """Unit-square area of a tile of ``level`` (level EXTRA_LEVELS covers the square)."""
+        return 3 * hx.CELL_AREA * self._s0 ** 2 * _LAM ** float(EXTRA_LEVELS - level)
+
+    @property
+    def last_level(self) -> int:
+        return EXTRA_LEVELS + self.max_level
+
+    def intensity(self, xy: np.ndarray) -> np.ndarray:
+        """Expected points per unit area at ``xy`` (M, 2): n density / mean, capped at
+        36 children per tile of the depth guard."""
+        rho = (self.n / self.density.mean) * self.density.evaluate(xy)
+        return np.minimum(rho, COLUMNS / self._area(self.last_level))
+
+    def sample(self, seed: int | np.random.Generator | None = 0) -> np.ndarray:
+        """One random placement: (M, 2) float64 points in [0,1)^2, E[M] = n (uncapped)."""
+        lut, density = self.lut, self.density
+        rules = lut.tiling.irregular
+        rng = np.random.default_rng(seed)
+        s0 = self._s0
+        pl = place(rules, s0, rng, 0.0 if lut.fixed_orientation else None, need=_NEED,
+                   level=EXTRA_LEVELS)
+        scale = self.n / density.mean
+        anchors = rules.root_anchor(pl.root_type)
+        types = np.array([pl.root_type])
+        states = (np.array([lut.root_state[np.searchsorted(rules.root_types, pl.root_type)]])
+                  if lut.state_trans is not None else types.copy())
+        slot = np.zeros(1, np.int64)
+        pslot = np.zeros(1, np.int64)
+        out = []
+        for level in range(self.last_level + 1):
+            if len(types) == 0:
+                break
+            area = self._area(level)
+            last = level == self.last_level
+            low = 0.0 if level == 0 else COLUMNS / _LAM          # the band's lower end
+            half = 0.5 * np.sqrt(area / _LAM)
+            reach = TILE_REACH * s0 / 37.0 ** ((level - EXTRA_LEVELS) / 2)
+            pu = pl.to_unit(hx.to_complex(anchors) + rules.centroid[types], level)
+            cmax = (scale * area) * density.box_max(_unit_xy(pu), reach + half)
+            emit = np.nonzero(cmax > low)[0]
+            for c in range(0, len(emit), CHUNK):
+                f = emit[c:c + CHUNK]
+                need = np.minimum(np.ceil(cmax[f]), COLUMNS).astype(np.int64)
+                ti = np.repeat(np.arange(len(f)), need)
+                si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
+                kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
+                      + rules.child_position[types[f][ti], si]
+                      + lut.lookup(states[f[ti]], si, si))
+                u = pl.to_unit(kz, level + 1)
+                inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
+                ti, si, u = ti[inside], si[inside], u[inside]
+                xy = _unit_xy(u)
+                rho = (scale * area) * density.evaluate(xy)
+                key = si + (slot[f][ti] + (pslot[f][ti] + rng.random(len(ti))) / _LAM) / _LAM
+                keep = (key < np.minimum(rho, COLUMNS)) & (rho > low)
+                if not last:
+                    keep &= rho <= COLUMNS
+                out.append(xy[keep])
+            go = np.nonzero(cmax > COLUMNS)[0] if not last else np.zeros(0, np.int64)
+            if len(go) == 0:
+                break
+            kids, ktypes = rules.subdivide(anchors[go], types[go])
+            kid_state = (lut.state_trans[states[go]].ravel() if lut.state_trans is not None
+                         else ktypes)
+            kreach = TILE_REACH * s0 / 37.0 ** ((level + 1 - EXTRA_LEVELS) / 2)
+            alive = _in_window(pl.to_unit(hx.to_complex(kids) + rules.centroid[ktypes],
+                                          level + 1), kreach)
+            anchors, types, states = kids[alive], ktypes[alive], kid_state[alive]
+            pslot = np.repeat(slot[go], _LAM)[alive]
+            slot = np.tile(np.arange(_LAM), len(go))[alive]
+        return np.concatenate(out) if out else np.zeros((0, 2))
