@@ -36,6 +36,7 @@ from trihex.uniform import _NEED, _SLACK
 _LAM = hx.LAMBDA
 EXTRA_LEVELS = 2            # root levels above the coarsest one: near-uniform window position
 CHUNK = 1 << 15
+T_MAX = 2.0                 # largest global threshold scale of fixed-count sampling
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,30 @@ class ExactSampler:
 
     @property
     def _s0(self) -> float:
-        return _SLACK * _NEED / self.lut.tiling.irregular.root_radius
+        """Level-EXTRA_LEVELS cell spacing, scaled so that most points sit in full tiles."""
+        cache = self.__dict__.setdefault("_cache", {})
+        if "s0" not in cache:
+            base = _SLACK * _NEED / self.lut.tiling.irregular.root_radius
+            cache["s0"] = base * _LAM ** (-0.5 * self._phase(base))
+        return cache["s0"]
+
+    def _phase(self, base: float) -> float:
+        """Scale exponent phi in [0, 1) (area / 37^phi) maximising the density-weighted
+        fullness rho / 36 of the band level, over the image's texels."""
+        img = self.density.evaluate(self._texel_grid())
+        w = img / img.sum()
+        a0 = 3 * hx.CELL_AREA * base ** 2
+        rho = self.n * a0 * img[w > 0] / self.density.mean
+        w = w[w > 0]
+        phis = np.arange(64) / 64
+        lr = np.log(rho)[None, :] / np.log(_LAM) - phis[:, None]
+        frac = lr - np.floor(lr - np.log(COLUMNS) / np.log(_LAM))   # band: (36/37, 36]
+        fullness = (w[None, :] * _LAM ** frac / COLUMNS).sum(axis=1)
+        return float(phis[np.argmax(fullness)])
+
+    def _texel_grid(self, k: int = 256) -> np.ndarray:
+        g = (np.arange(k) + 0.5) / k
+        return np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
 
     def _area(self, level: int) -> float:
         """Unit-square area of a tile of ``level`` (level EXTRA_LEVELS covers the square)."""
@@ -65,18 +89,29 @@ class ExactSampler:
     def last_level(self) -> int:
         return EXTRA_LEVELS + self.max_level
 
-    def intensity(self, xy: np.ndarray) -> np.ndarray:
-        """Expected points per unit area at ``xy`` (M, 2): n density / mean, capped at
-        36 children per tile of the depth guard."""
-        rho = (self.n / self.density.mean) * self.density.evaluate(xy)
-        return np.minimum(rho, COLUMNS / self._area(self.last_level))
+    @property
+    def intensity_cap(self) -> float:
+        """The largest intensity: 36 children per tile of the depth guard."""
+        return COLUMNS / self._area(self.last_level)
 
-    def sample(self, seed: int | np.random.Generator | None = 0) -> np.ndarray:
-        """One random placement: (M, 2) float64 points in [0,1)^2, E[M] = n (uncapped)."""
+    def intensity(self, xy: np.ndarray) -> np.ndarray:
+        """Expected points per unit area at ``xy`` (M, 2): n density / mean, capped."""
+        rho = (self.n / self.density.mean) * self.density.evaluate(xy)
+        return np.minimum(rho, self.intensity_cap)
+
+    def sample(self, seed: int | np.random.Generator | None = 0, fixed: bool = False
+               ) -> np.ndarray:
+        """One random placement: (M, 2) float64 points in [0,1)^2.
+
+        ``fixed=False``: keep score key / rho < 1, E[M] = n and the intensity is exact.
+        ``fixed=True``: keep the round(n) smallest scores (a global threshold t ~ 1, capped
+        at T_MAX): M = round(n) exactly, the intensity is exact up to the O(1/n)
+        dependence between t and any one candidate.
+        """
         lut, density = self.lut, self.density
         rules = lut.tiling.irregular
-        rng = np.random.default_rng(seed)
         s0 = self._s0
+        rng = np.random.default_rng(seed)
         pl = place(rules, s0, rng, 0.0 if lut.fixed_orientation else None, need=_NEED,
                    level=EXTRA_LEVELS)
         scale = self.n / density.mean
@@ -86,7 +121,9 @@ class ExactSampler:
                   if lut.state_trans is not None else types.copy())
         slot = np.zeros(1, np.int64)
         pslot = np.zeros(1, np.int64)
-        out = []
+        xys, scores = [], []
+        full = np.int64(COLUMNS - 1)
+        t_max = T_MAX if fixed else 1.0
         for level in range(self.last_level + 1):
             if len(types) == 0:
                 break
@@ -100,22 +137,24 @@ class ExactSampler:
             emit = np.nonzero(cmax > low)[0]
             for c in range(0, len(emit), CHUNK):
                 f = emit[c:c + CHUNK]
-                need = np.minimum(np.ceil(cmax[f]), COLUMNS).astype(np.int64)
+                need = np.minimum(np.ceil(cmax[f] * t_max), COLUMNS).astype(np.int64)
                 ti = np.repeat(np.arange(len(f)), need)
                 si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
                 kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
                       + rules.child_position[types[f][ti], si]
-                      + lut.lookup(states[f[ti]], si, si))
+                      + lut.lookup(states[f[ti]], si, full))
                 u = pl.to_unit(kz, level + 1)
                 inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
                 ti, si, u = ti[inside], si[inside], u[inside]
                 xy = _unit_xy(u)
                 rho = (scale * area) * density.evaluate(xy)
                 key = si + (slot[f][ti] + (pslot[f][ti] + rng.random(len(ti))) / _LAM) / _LAM
-                keep = (key < np.minimum(rho, COLUMNS)) & (rho > low)
-                if not last:
-                    keep &= rho <= COLUMNS
-                out.append(xy[keep])
+                band = (rho > low) & (rho <= COLUMNS) if not last else rho > low
+                score = np.full(len(key), np.inf)
+                score[band] = key[band] / np.minimum(rho[band], COLUMNS)
+                keep = score < t_max
+                xys.append(xy[keep])
+                scores.append(score[keep])
             go = np.nonzero(cmax > COLUMNS)[0] if not last else np.zeros(0, np.int64)
             if len(go) == 0:
                 break
@@ -128,4 +167,11 @@ class ExactSampler:
             anchors, types, states = kids[alive], ktypes[alive], kid_state[alive]
             pslot = np.repeat(slot[go], _LAM)[alive]
             slot = np.tile(np.arange(_LAM), len(go))[alive]
-        return np.concatenate(out) if out else np.zeros((0, 2))
+        if not xys:
+            return np.zeros((0, 2))
+        xy, score = np.concatenate(xys), np.concatenate(scores)
+        if not fixed:
+            return xy
+        m = int(round(self.n))
+        return xy if len(xy) <= m else xy[np.argpartition(score, m - 1)[:m]]
+

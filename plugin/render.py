@@ -44,9 +44,14 @@ def use_variant(variant: str = DEFAULT_VARIANT):
     except (ImportError, AttributeError, ValueError) as exc:
         raise RenderError(f"Mitsuba variant '{variant}' is unavailable ({exc}); "
                           f"valid: {', '.join(mi.variants())}") from None
-    from trihex.sampler import register
-    register()
+    from trihex import envmap, sampler
+    sampler.register()
+    envmap.register()
     return mi
+
+
+#: Method (b) of the envmap study: the trihex sampler handing slots to ``trihex_envmap``.
+ADAPTIVE_LIGHT = "trihex_envmap"
 
 
 def load_scene(name: str, sampler: str, spp: int, res: int, **params):
@@ -54,22 +59,39 @@ def load_scene(name: str, sampler: str, spp: int, res: int, **params):
 
     ``sampler`` 'trihex:TABLE' is the trihex sampler reading offset table TABLE (e.g.
     'trihex:step'); its ``table`` property is added to the scene's sampler element.
+    ``sampler`` 'trihex_envmap' (environment scenes with the ``direct`` integrator) swaps
+    the scene's ``envmap`` for ``trihex_envmap`` with sample_count = spp x emitter_samples
+    and gives the trihex sampler the matching ``emitter_slots`` (2D dimensions 1..K).
     """
     import mitsuba as mi
     path = scenes_dir() / f"{name}.xml"
     if not path.is_file():
         raise RenderError(f"unknown scene '{name}' (no {path}); valid: {', '.join(SCENES)}")
     kind, _, table = sampler.partition(":")
-    values = dict(sampler=kind, spp=spp, res=res, **{k: str(v) for k, v in params.items()})
-    if not table:
+    adaptive = kind == ADAPTIVE_LIGHT
+    values = dict(sampler="trihex" if adaptive else kind, spp=spp, res=res,
+                  **{k: str(v) for k, v in params.items()})
+    if not table and not adaptive:
         return mi.load_file(str(path), **values)
-    if kind != "trihex":
+    if table and kind not in ("trihex", ADAPTIVE_LIGHT):
         raise RenderError(f"sampler '{sampler}': only trihex takes a table (trihex:TABLE)")
     xml = path.read_text()
     count = '<integer name="sample_count" value="$spp"/>'
     if count not in xml:
         raise RenderError(f"scene {path} has no '{count}' sampler line to attach a table to")
-    xml = xml.replace(count, f'{count}<string name="table" value="{table}"/>')
+    extra = f'<string name="table" value="{table}"/>' if table else ""
+    if adaptive:
+        emitter = '<emitter type="envmap">'
+        if emitter not in xml or 'type="direct"' not in xml:
+            raise RenderError(f"sampler '{ADAPTIVE_LIGHT}' needs a scene with the direct "
+                              f"integrator and an envmap emitter ({path} has not)")
+        k = int(params.get("emitter_samples", 1))
+        extra += ('<string name="emitter_slots" value="'
+                  + ",".join(str(d) for d in range(1, k + 1)) + '"/>')
+        xml = xml.replace(emitter, f'<emitter type="{ADAPTIVE_LIGHT}"><integer '
+                          f'name="sample_count" value="{spp * k}"/>'
+                          + (f'<string name="table" value="{table}"/>' if table else ""))
+    xml = xml.replace(count, count + extra)
     resolver = mi.file_resolver()
     if str(path.parent) not in [str(p) for p in resolver]:
         resolver.prepend(str(path.parent))

@@ -15,6 +15,11 @@ Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
   uniform toroidal shift makes every individual sample exactly uniform (unbiased
   estimators) whatever the set.
 * ``next_1d`` is a stratified 1D set in the same spirit: (permuted stratum + jitter) / spp.
+* ``emitter_slots`` (e.g. "1": the 2D dimensions, counted per sample from 0, that feed
+  ``trihex_envmap``): there ``next_2d`` returns a slot code instead of a point, x = (k spp
+  + permuted sample index + 1/2) / (K spp) for the k-th of K listed dimensions and y one
+  uniform value per pixel and pass, so the emitter gives the pixel's K spp calls distinct
+  slots of one light-sample set (see ``trihex.envmap``).
 * All heavy work is in ``seed()`` / ``set_sample_count()``; ``next_*`` are pure gathers and
   hashes (no evaluation), seeds are opaque (re-seeding does not recompile), ``clone()``
   copies the counters and shares the immutable bank.
@@ -30,6 +35,7 @@ import numpy as np
 
 PLUGIN = "trihex"
 PROJECTIONS = ("stratified", "trihex")
+_PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots")
 _MAX_BANK_POINTS = 1 << 22          # cap on sets * spp (32 MiB of float32 pairs)
 
 
@@ -122,9 +128,8 @@ def make_sampler_class(mi, dr):
         def __init__(self, props: "mi.Properties"):
             super().__init__(props)
             for name in props.keys():
-                if name not in ("sample_count", "seed", "table", "sets", "projections"):
-                    raise _error(f"unknown property '{name}' (valid: sample_count, seed, "
-                                 "table, sets, projections)")
+                if name not in _PROPS:
+                    raise _error(f"unknown property '{name}' (valid: {', '.join(_PROPS)})")
             if "sample_count" in props and props.get("sample_count") <= 0:
                 raise _error(f"property 'sample_count' must be >= 1 (got "
                              f"{props.get('sample_count')})")
@@ -137,6 +142,16 @@ def make_sampler_class(mi, dr):
                 raise _error(f"property 'projections' must be one of {', '.join(PROJECTIONS)} "
                              f"(got '{self.projections}')")
             self.base_seed = int(props.get("seed", 0))
+            self.slots_text = str(props.get("emitter_slots", ""))
+            try:
+                self.slots = tuple(int(t) for t in self.slots_text.replace(" ", "").split(",")
+                                   if t)
+            except ValueError:
+                raise _error(f"property 'emitter_slots' must list dimension indices, e.g. "
+                             f"'1' or '1,2' (got '{self.slots_text}')") from None
+            if any(d < 0 for d in self.slots) or len(set(self.slots)) != len(self.slots):
+                raise _error(f"property 'emitter_slots': indices must be distinct and >= 0 "
+                             f"(got '{self.slots_text}')")
             self._check_table()
             self._bank_key = None
             self.bank = mi.Float(0) if jit else None
@@ -217,11 +232,30 @@ def make_sampler_class(mi, dr):
             d = self.dim
             self.dim = d + 1
             h0, h1 = mi.sample_tea_32(pixel + self.key, d + epoch * 0x10000)
-            return h0, h1, s
+            return h0, h1, s, pixel, d, epoch
+
+        def _slot_code(self, point, j, pixel, d, epoch):
+            """The slot code of the listed emitter dimensions (module docs), else ``point``."""
+            spp, total = self.sample_count(), len(self.slots) * self.sample_count()
+            g = mi.sample_tea_32(pixel + self.key, 0x5107 + epoch * 0x10000)[0]
+            if not jit:
+                if d not in self.slots:
+                    return point
+                x = (self.slots.index(d) * spp + j + 0.5) / total
+                return mi.Point2f(x, (g >> 8) * to_unit)
+            k = mi.UInt32(0)
+            hit = mi.Bool(False)
+            for i, sd in enumerate(self.slots):
+                m = d == sd
+                hit |= m
+                k = dr.select(m, i, k)
+            code = mi.Point2f((mi.Float(k * spp + j) + 0.5) * (1.0 / total),
+                              mi.Float(g >> 8) * to_unit)
+            return dr.select(hit, code, point)
 
         def next_2d(self, active=True):
             spp = self.sample_count()
-            h0, h1, s = self._lane()
+            h0, h1, s, pixel, d, epoch = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
             g0, g1 = mi.sample_tea_32(h1, h0)
             shift_x = mi.Float(g0 >> 8) * to_unit if jit else (g0 >> 8) * to_unit
@@ -232,15 +266,17 @@ def make_sampler_class(mi, dr):
                 x, y = p.x + shift_x, p.y + shift_y
                 x = dr.select(x >= 1, x - 1, x)
                 y = dr.select(y >= 1, y - 1, y)
-                return mi.Point2f(x, y)
-            px, py = self.bank[set_id, j]
-            x = (float(px) + shift_x) % 1.0
-            y = (float(py) + shift_y) % 1.0
-            return mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
+                point = mi.Point2f(x, y)
+            else:
+                px, py = self.bank[set_id, j]
+                x = (float(px) + shift_x) % 1.0
+                y = (float(py) + shift_y) % 1.0
+                point = mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
+            return self._slot_code(point, j, pixel, d, epoch) if self.slots else point
 
         def next_1d(self, active=True):
             spp = self.sample_count()
-            h0, h1, s = self._lane()
+            h0, h1, s = self._lane()[:3]
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
             jitter = mi.sample_tea_float32(h0, s + 0x51ED27)
             u = (mi.Float(j) + jitter) * (1.0 / spp) if jit else (j + jitter) / spp
@@ -254,6 +290,8 @@ def make_sampler_class(mi, dr):
             p["table"] = self.table
             p["sets"] = self.requested_sets
             p["projections"] = self.projections
+            if self.slots:
+                p["emitter_slots"] = self.slots_text
             return p
 
         def fork(self):
@@ -272,7 +310,7 @@ def make_sampler_class(mi, dr):
         def to_string(self) -> str:
             return (f"TrihexSampler[sample_count={self.sample_count()}, table='{self.table}', "
                     f"sets={self.n_sets}, projections='{self.projections}', "
-                    f"seed={self.base_seed}]")
+                    f"emitter_slots='{self.slots_text}', seed={self.base_seed}]")
 
     return TrihexSampler
 

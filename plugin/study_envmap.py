@@ -1,7 +1,11 @@
-"""``trihex study envmap``: environment-map importance sampling through the sampler.
+"""``trihex study envmap``: environment-map importance sampling, methods (a) and (b).
 
-Method (a) of the envmap issue: Mitsuba's ``envmap`` emitter warps the sampler's 2D emitter
+Method (a), sampler ``trihex``: Mitsuba's ``envmap`` emitter warps the sampler's 2D emitter
 sample (Hierarchical2D); trihex feeds it a full per-pixel trihex set in that dimension.
+Method (b), ``trihex_envmap``: the ``trihex_envmap`` emitter places the light samples with
+the exact-intensity adaptive trihex sampler in the map's (u, v) square (``trihex.envmap``);
+its scenes are reloaded per spp (the emitter's sample_count) and the light-pool build time
+is reported apart from the render time.
 Every map is rendered on a diffuse and a glossy object, with emitter samples only and
 with MIS (one emitter + one BSDF sample, ``direct``), for every sampler, spp and seed,
 against a cached multijitter reference. Maps are checked before any render: NaN,
@@ -10,6 +14,7 @@ infinite or negative texels are an error that counts them.
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import matplotlib
@@ -25,7 +30,8 @@ from trihex.study_pixel import COLORS, SEED_STRIDE, bias_check, reference, summa
 MAPS = ("sunset", "courtyard", "forest", "sunrise", "studio")     # smooth ... peaky
 OBJECTS = {"diffuse": "env_diffuse", "glossy": "env_glossy"}
 STRATEGIES = {"emitter": {"bsdf_samples": 0}, "mis": {"bsdf_samples": 1}}
-SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler", "trihex")
+SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler", "trihex",
+            rd.ADAPTIVE_LIGHT)
 
 
 def map_path(name: str) -> Path:
@@ -79,6 +85,7 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
     stats = {m: check_map(p) for m, p in paths.items()}           # before any render
     rd.use_variant()
     rows: list[dict] = []
+    load_seconds: dict[str, float] = {}                 # scene load (light pool) per map/spp
     total = len(maps) * len(objects) * len(strategies) * len(samplers) * len(spps) * seeds
     bar = tqdm(total=total, desc="envmap study", disable=not progress)
     for m in maps:
@@ -87,8 +94,14 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                 params = {"envmap": str(paths[m]), **STRATEGIES[strat]}
                 ref = reference(out, OBJECTS[obj], res, progress, params=params)
                 for sampler in samplers:
-                    scene = rd.load_scene(OBJECTS[obj], sampler, spps[0], res, **params)
+                    scene = None
                     for spp in spps:
+                        if scene is None or sampler == rd.ADAPTIVE_LIGHT:
+                            t0 = time.perf_counter()
+                            scene = rd.load_scene(OBJECTS[obj], sampler, spp, res, **params)
+                            load_seconds[f"{m}|{sampler}|{spp}"] = max(
+                                load_seconds.get(f"{m}|{sampler}|{spp}", 0.0),
+                                time.perf_counter() - t0)
                         scene.sensors()[0].sampler().set_sample_count(spp)
                         if rd.actual_spp(scene) != spp:
                             bar.update(seeds)
@@ -106,19 +119,22 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                             bar.update(1)
     bar.close()
     bias = {}
-    if bias_renders > 1 and "trihex" in samplers:
-        for m in maps:
-            for obj in objects:
-                for strat in strategies:
-                    params = {"envmap": str(paths[m]), **STRATEGIES[strat]}
-                    bias[f"{m}/{obj}/{strat}"] = bias_check(out, OBJECTS[obj], res,
-                                                            renders=bias_renders,
-                                                            progress=False, params=params)
+    checked = [s for s in ("trihex", rd.ADAPTIVE_LIGHT) if s in samplers]
+    if bias_renders > 1:
+        for sampler in checked:
+            for m in maps:
+                for obj in objects:
+                    for strat in strategies:
+                        params = {"envmap": str(paths[m]), **STRATEGIES[strat]}
+                        bias[f"{sampler}|{m}/{obj}/{strat}"] = bias_check(
+                            out, OBJECTS[obj], res, renders=bias_renders, sampler=sampler,
+                            progress=False, params=params)
     save_csv(out / "envmap.csv", ["map", "object", "strategy", "sampler", "spp", "seed", "mse",
                                   "seconds"],
              [[r["map"], r["object"], r["strategy"], r["sampler"], r["spp"], r["seed"],
                f"{r['mse']:.6e}", f"{r['seconds']:.4f}"] for r in rows])
-    (out / "envmap_summary.json").write_text(json.dumps({"maps": stats, "bias": bias, "mean": summarize(
+    (out / "envmap_summary.json").write_text(json.dumps({
+        "maps": stats, "bias": bias, "load_seconds": load_seconds, "mean": summarize(
         [dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])}, indent=1))
     chart(out, rows, maps, objects, strategies)
     return rows, bias
@@ -143,7 +159,7 @@ def chart(out: Path, rows: list[dict], maps, objects, strategies) -> None:
                     continue
                 x = [v["seconds"] for _, v in pts] if timed else [p for p, _ in pts]
                 ax.loglog(x, [v["mse"] for _, v in pts], marker="o", ms=3, label=lab,
-                          color=COLORS.get(lab, "k"), lw=2 if lab == "trihex" else 1)
+                          color=COLORS.get(lab, "k"), lw=2 if lab.startswith("trihex") else 1)
             ax.set_title(f"{m}: {o}, {s}" + (" (vs time)" if timed else ""), fontsize=9)
             ax.set_xlabel("seconds" if timed else "spp", fontsize=8)
             ax.grid(True, which="both", alpha=0.3)

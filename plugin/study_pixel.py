@@ -29,7 +29,8 @@ REFERENCE_SAMPLER = "multijitter"
 REFERENCE_SPP = {"aa_checker": 16384}
 REFERENCE_SPP_DEFAULT = 8192
 COLORS = {"independent": "0.55", "stratified": "tab:olive", "multijitter": "tab:blue",
-          "orthogonal": "tab:purple", "ldsampler": "tab:green", "trihex": "tab:red"}
+          "orthogonal": "tab:purple", "ldsampler": "tab:green", "trihex": "tab:red",
+          "trihex_envmap": "tab:orange"}
 
 
 def read_exr(path: Path) -> np.ndarray:
