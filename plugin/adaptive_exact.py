@@ -101,27 +101,42 @@ class ExactSampler:
 
     def sample(self, seed: int | np.random.Generator | None = 0, fixed: bool = False
                ) -> np.ndarray:
-        """One random placement: (M, 2) float64 points in [0,1)^2.
+        """One random placement: (M, 2) float64 points in [0,1)^2 (see ``sample_sets``)."""
+        return self.sample_sets(1, seed, fixed)[0]
 
-        ``fixed=False``: keep score key / rho < 1, E[M] = n and the intensity is exact.
-        ``fixed=True``: keep the round(n) smallest scores (a global threshold t ~ 1, capped
-        at T_MAX): M = round(n) exactly, the intensity is exact up to the O(1/n)
-        dependence between t and any one candidate.
+    def sample_sets(self, sets: int, seed: int | np.random.Generator | None = 0,
+                    fixed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``sets`` independent placements at once: (points (M, 2), set index (M,)),
+        ordered by set.
+
+        ``fixed=False``: keep score key / rho < 1, E[count] = n and the intensity is exact.
+        ``fixed=True``: keep each set's round(n) smallest scores (a global threshold t ~ 1,
+        capped at T_MAX): count = round(n) exactly, the intensity is exact up to the
+        O(1/n) dependence between t and any one candidate.
         """
         lut, density = self.lut, self.density
         rules = lut.tiling.irregular
         s0 = self._s0
         rng = np.random.default_rng(seed)
-        pl = place(rules, s0, rng, 0.0 if lut.fixed_orientation else None, need=_NEED,
-                   level=EXTRA_LEVELS)
-        scale = self.n / density.mean
-        anchors = rules.root_anchor(pl.root_type)
-        types = np.array([pl.root_type])
-        states = (np.array([lut.root_state[np.searchsorted(rules.root_types, pl.root_type)]])
+        rotation = 0.0 if lut.fixed_orientation else None
+        pls = [place(rules, s0, rng, rotation, need=_NEED, level=EXTRA_LEVELS)
+               for _ in range(sets)]
+        pscale = np.array([pl.scale for pl in pls])
+        pshift = np.array([pl.shift for pl in pls])
+
+        def to_unit(z, owner, level):
+            return pscale[owner] * (hx.ALPHA_C ** (EXTRA_LEVELS - level) * z) + pshift[owner]
+
+        roots = np.array([pl.root_type for pl in pls])
+        anchors = np.concatenate([rules.root_anchor(t) for t in roots])
+        types = roots.copy()
+        states = (lut.root_state[np.searchsorted(rules.root_types, roots)]
                   if lut.state_trans is not None else types.copy())
-        slot = np.zeros(1, np.int64)
-        pslot = np.zeros(1, np.int64)
-        xys, scores = [], []
+        owner = np.arange(sets)
+        slot = np.zeros(sets, np.int64)
+        pslot = np.zeros(sets, np.int64)
+        scale = self.n / density.mean
+        xys, scores, owners = [], [], []
         full = np.int64(COLUMNS - 1)
         t_max = T_MAX if fixed else 1.0
         for level in range(self.last_level + 1):
@@ -132,7 +147,7 @@ class ExactSampler:
             low = 0.0 if level == 0 else COLUMNS / _LAM          # the band's lower end
             half = 0.5 * np.sqrt(area / _LAM)
             reach = TILE_REACH * s0 / 37.0 ** ((level - EXTRA_LEVELS) / 2)
-            pu = pl.to_unit(hx.to_complex(anchors) + rules.centroid[types], level)
+            pu = to_unit(hx.to_complex(anchors) + rules.centroid[types], owner, level)
             cmax = (scale * area) * density.box_max(_unit_xy(pu), reach + half)
             emit = np.nonzero(cmax > low)[0]
             for c in range(0, len(emit), CHUNK):
@@ -143,7 +158,7 @@ class ExactSampler:
                 kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
                       + rules.child_position[types[f][ti], si]
                       + lut.lookup(states[f[ti]], si, full))
-                u = pl.to_unit(kz, level + 1)
+                u = to_unit(kz, owner[f][ti], level + 1)
                 inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
                 ti, si, u = ti[inside], si[inside], u[inside]
                 xy = _unit_xy(u)
@@ -155,23 +170,29 @@ class ExactSampler:
                 keep = score < t_max
                 xys.append(xy[keep])
                 scores.append(score[keep])
+                owners.append(owner[f][ti][keep])
             go = np.nonzero(cmax > COLUMNS)[0] if not last else np.zeros(0, np.int64)
             if len(go) == 0:
                 break
             kids, ktypes = rules.subdivide(anchors[go], types[go])
             kid_state = (lut.state_trans[states[go]].ravel() if lut.state_trans is not None
                          else ktypes)
+            kid_owner = np.repeat(owner[go], _LAM)
             kreach = TILE_REACH * s0 / 37.0 ** ((level + 1 - EXTRA_LEVELS) / 2)
-            alive = _in_window(pl.to_unit(hx.to_complex(kids) + rules.centroid[ktypes],
-                                          level + 1), kreach)
+            alive = _in_window(to_unit(hx.to_complex(kids) + rules.centroid[ktypes], kid_owner,
+                                       level + 1), kreach)
             anchors, types, states = kids[alive], ktypes[alive], kid_state[alive]
+            owner = kid_owner[alive]
             pslot = np.repeat(slot[go], _LAM)[alive]
             slot = np.tile(np.arange(_LAM), len(go))[alive]
         if not xys:
-            return np.zeros((0, 2))
-        xy, score = np.concatenate(xys), np.concatenate(scores)
-        if not fixed:
-            return xy
-        m = int(round(self.n))
-        return xy if len(xy) <= m else xy[np.argpartition(score, m - 1)[:m]]
-
+            return np.zeros((0, 2)), np.zeros(0, np.int64)
+        xy, score, own = np.concatenate(xys), np.concatenate(scores), np.concatenate(owners)
+        order = np.lexsort((score, own))
+        xy, own = xy[order], own[order]
+        if fixed:
+            start = np.searchsorted(own, np.arange(sets))
+            rank = np.arange(len(own)) - start[own]
+            keep = rank < int(round(self.n))
+            xy, own = xy[keep], own[keep]
+        return xy, own

@@ -132,14 +132,16 @@ def light_pool(path: str, mtime: float, sample_count: int, sets: int, seed: int,
         raise _error(f"{path}: peak/mean {dens.max() / density.mean:.3g} exceeds the depth "
                      "guard's density at this sample_count")
     pdf_uv = dens / density.mean
-    points, used, counts = [], np.empty(q, np.uint32), np.empty(q, np.int64)
-    for i, child in enumerate(np.random.SeedSequence([seed, sample_count, 0xE4E4]).spawn(q)):
-        rng = np.random.default_rng(child)
-        pts = plan.sample(rng, fixed=True)
-        counts[i] = len(pts)
-        used[i] = min(len(pts), sample_count)
-        points.append(pts[rng.permutation(len(pts))[:used[i]]])
-    flat = np.concatenate(points).astype(np.float32)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, sample_count, 0xE4E4]))
+    pts, owner = plan.sample_sets(q, rng, fixed=True)
+    counts = np.bincount(owner, minlength=q)
+    # random order within each set; a set with n > S keeps its first S (a random subset)
+    order = np.lexsort((rng.random(len(owner)), owner))
+    pts, owner = pts[order], owner[order]
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    used = np.minimum(counts, sample_count).astype(np.uint32)
+    keep = np.arange(len(owner)) - first[owner] < sample_count
+    flat = pts[keep].astype(np.float32)
     np.minimum(flat, np.float32(1.0) - np.float32(2.0 ** -24), out=flat)
     start = np.concatenate([[0], np.cumsum(used)[:-1]]).astype(np.uint32)
     weight = np.maximum(counts / sample_count, 1.0).astype(np.float32)

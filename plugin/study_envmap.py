@@ -167,3 +167,41 @@ def chart(out: Path, rows: list[dict], maps, objects, strategies) -> None:
     fig.tight_layout()
     save_figure(fig, out / "envmap_study.png")
     plt.close(fig)
+
+
+def chi2_pool(path: Path, sample_count: int = 64, sets: int = 4096, res: int = 48,
+              ires: int = 64) -> dict:
+    """mitsuba.chi2 test of trihex_envmap's light pool against its ``pdf_direction``.
+
+    The pool is a finite set: every one of its sets x sample_count directions is fed to
+    the histogram exactly once (the sample function ignores chi2's own uniform inputs),
+    so the test compares the placed points with the density the emitter reports.
+    Blue-noise sets give a chi^2 below its degrees of freedom by construction: only a
+    rejection is informative. ``ires`` 64 sub-cells per cell side: at chi2's default 4 the
+    pdf integration misses the maps' detail and Mitsuba's own envmap fails as well.
+    """
+    import drjit as dr
+    import mitsuba as mi
+    from mitsuba import chi2
+    em = mi.load_dict({"type": rd.ADAPTIVE_LIGHT, "filename": str(path),
+                       "sample_count": sample_count, "sets": sets})
+    total = em.Q * em.S
+    q = np.repeat(np.arange(em.Q), em.S)
+    j = np.tile(np.arange(em.S), em.Q)
+    codes = mi.Point2f(((j + 0.5) / em.S).astype(np.float32),
+                       ((q + 0.5) / em.Q).astype(np.float32))
+
+    def sample(_):
+        return em.sample_direction(dr.zeros(mi.Interaction3f, total), codes)[0].d
+
+    def pdf(d):
+        ds = dr.zeros(mi.DirectionSample3f, dr.width(d))
+        ds.d = d
+        return em.pdf_direction(dr.zeros(mi.Interaction3f, dr.width(d)), ds)
+
+    test = chi2.ChiSquareTest(domain=chi2.SphericalDomain(), sample_func=sample, pdf_func=pdf,
+                              sample_dim=2, sample_count=total, res=res, ires=ires)
+    ok = test.run(significance_level=0.01, quiet=True)
+    return {"map": path.stem, "sample_count": em.S, "sets": em.Q, "points": total,
+            "p_value": float(test.p_value) if test.p_value is not None else None,
+            "passed": bool(ok)}
