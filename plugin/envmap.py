@@ -167,7 +167,7 @@ def make_emitter_class(mi, dr):
             self.S = int(props.get("sample_count", 64))
             if self.S < 1:
                 raise _error(f"property 'sample_count' must be >= 1 (got {self.S})")
-            requested = int(props.get("sets", 4096))
+            requested = int(props.get("sets", 1024))
             if requested < 1:
                 raise _error(f"property 'sets' must be >= 1 (got {requested})")
             self.table = str(props.get("table", "blue"))

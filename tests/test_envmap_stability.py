@@ -86,13 +86,13 @@ def test06_tiny_envmap_study(tmp_path):
     import json
     out = tmp_path / "o"
     res = run("study", "envmap", "--maps", "studio", "--spp", "4", "--seeds", "1", "--res", "16",
-              "--samplers", "independent,trihex", "--bias-renders", "4", "--quiet",
+              "--samplers", "independent,trihex,trihex_envmap", "--bias-renders", "4", "--quiet",
               "--out", str(out))
     assert res.returncode == 0, res.stderr[-3000:]
     rows = list(csv.DictReader(open(out / "envmap.csv")))
-    assert len(rows) == 2 * 2 * 2 and all(float(r["mse"]) > 0 for r in rows)
+    assert len(rows) == 3 * 2 * 2 and all(float(r["mse"]) > 0 for r in rows)
     summary = json.loads((out / "envmap_summary.json").read_text())
     assert summary["maps"]["studio"]["tiny_negative_texels"] == 3
-    assert set(summary["bias"]) == {f"studio/{o}/{s}" for o in ("diffuse", "glossy")
-                                    for s in ("emitter", "mis")}
+    assert set(summary["bias"]) == {f"{m}|studio/{o}/{s}" for m in ("trihex", "trihex_envmap")
+                                    for o in ("diffuse", "glossy") for s in ("emitter", "mis")}
     assert (out / "envmap_study.png").stat().st_size > 10_000
