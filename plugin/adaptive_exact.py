@@ -36,6 +36,7 @@ from trihex.uniform import _NEED, _SLACK
 _LAM = hx.LAMBDA
 EXTRA_LEVELS = 2            # root levels above the coarsest one: near-uniform window position
 CHUNK = 1 << 15
+BATCH = 256                 # placements processed together (bounds the working memory)
 T_MAX = 2.0                 # largest global threshold scale of fixed-count sampling
 
 
@@ -114,10 +115,18 @@ class ExactSampler:
         capped at T_MAX): count = round(n) exactly, the intensity is exact up to the
         O(1/n) dependence between t and any one candidate.
         """
+        rng = np.random.default_rng(seed)
+        parts = [self._sets(min(BATCH, sets - b), rng, fixed) for b in range(0, sets, BATCH)]
+        offsets = np.cumsum([0] + [min(BATCH, sets - b) for b in range(0, sets, BATCH)])
+        return (np.concatenate([p[0] for p in parts]),
+                np.concatenate([p[1] + o for p, o in zip(parts, offsets)]))
+
+    def _sets(self, sets: int, rng: np.random.Generator, fixed: bool
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """``sample_sets`` for one batch of placements."""
         lut, density = self.lut, self.density
         rules = lut.tiling.irregular
         s0 = self._s0
-        rng = np.random.default_rng(seed)
         rotation = 0.0 if lut.fixed_orientation else None
         pls = [place(rules, s0, rng, rotation, need=_NEED, level=EXTRA_LEVELS)
                for _ in range(sets)]

@@ -5,25 +5,28 @@ Design:
 * Radiance, file loading, ``scale``, ``to_world`` and the Y-up lat-long convention are those
   of Mitsuba's ``envmap``: an inner ``envmap`` built from the same properties answers
   ``eval`` / ``eval_direction``.
-* Sampling density on the map's (u, v) square: p(u, v) = luminance(texel) sin(theta_row) /
-  mean, piecewise constant on the map's texels (u = phi / 2 pi, v = theta / pi).
+* Light samples live on the **equal-area square** (s, t) = (phi / 2 pi, (1 - cos theta) / 2),
+  where the uniform measure on the sphere is the uniform measure on the square, at density
+  D(s, t) / mean with D the map's luminance interpolated like ``envmap`` interpolates
+  radiance (no sin(theta) factor; the solid-angle pdf is D / mean / 4 pi).
 * A **pool** of ``sets`` light-sample sets (built once per configuration, cached in the
   process): each is one random placement of the exact-intensity adaptive trihex sampler
-  (``adaptive_exact``) with expected count S = ``sample_count`` and intensity exactly
-  S p(u, v), its points in random order. A set with n > S points keeps the first S and
-  scales their weights by n / S (a uniformly random S-subset, unbiased); one with n < S
-  leaves S - n slots empty.
+  (``adaptive_exact``) with expected count S = ``sample_count``, its points in random order.
+  ``count='exact'`` (default): intensity exactly S D / mean, random count; a set with n > S
+  keeps the first S and scales their weights by n / S (a uniformly random S-subset,
+  unbiased), one with n < S leaves S - n slots empty. ``count='fixed'``: exactly S points
+  per set (the S smallest scores), lower variance, intensity exact only up to O(1/S)
+  (measured: chi^2 rejects it at S <= 4, passes at S = 64).
 * The 2D sample addresses the pool: set q = floor(y Q), slot j = floor(x S). The trihex
   sampler with ``emitter_slots`` (the 2D dimension indices of the emitter samples) hands
   every pixel one random set and each of its S = spp x K emitter calls a distinct slot, so
   a pixel sees the whole set. Any other sampler gives random (set, slot) pairs: still
   unbiased, without the set's structure.
-* A filled slot returns direction(u, v) with ``ds.pdf`` = p(u, v) / (2 pi^2 sin theta) and
-  weight L (n/S when the set overflowed) / ds.pdf; an empty slot returns pdf 0 and weight
-  0. With S calls per pixel the integrator's mean of the weights is the Campbell estimator
-  sum_i L(x_i) f(x_i) / intensity(x_i): unbiased for any placement-averaged set whose
-  intensity is known, which is what ``adaptive_exact`` guarantees. ``pdf_direction``
-  returns the same p / (2 pi^2 sin theta), so MIS with BSDF samples stays consistent.
+* A filled slot returns its direction with ``ds.pdf`` = D / mean / 4 pi and weight L (x n/S
+  on overflow) / ds.pdf; an empty slot returns pdf 0 and weight 0. With S calls per pixel
+  the integrator's mean is the Campbell estimator sum_i L(x_i) f(x_i) / intensity(x_i):
+  unbiased whenever the intensity is known, which ``adaptive_exact`` guarantees.
+  ``pdf_direction`` returns the same value, so MIS with BSDF samples stays consistent.
 * An all-black map gives an empty pool: every call returns weight 0 (a black image).
 """
 from __future__ import annotations
@@ -37,7 +40,8 @@ import numpy as np
 PLUGIN = "trihex_envmap"
 FAR = 1.0e5                         # distance of the light points (no scene bounding sphere)
 _MAX_POOL_POINTS = 1 << 23          # cap on sets * sample_count
-_PROPS = ("filename", "scale", "to_world", "sample_count", "sets", "seed", "table")
+_PROPS = ("filename", "scale", "to_world", "sample_count", "sets", "seed", "table", "count")
+COUNTS = ("exact", "fixed")
 
 
 def _error(message: str) -> RuntimeError:
@@ -51,7 +55,7 @@ class LightPool:
     start: np.ndarray       # (Q,) uint32 first point of each set
     used: np.ndarray        # (Q,) uint32 points of each set that have a slot (<= S)
     weight: np.ndarray      # (Q,) float32 n / S for sets with n > S, else 1
-    pdf_uv: np.ndarray      # (H, W) float32 texel values of the (u, v) density (bilinear)
+    pdf_uv: np.ndarray      # (H, W) float32 luminance texels / mean: D(s, t) / mean, bilinear
     counts: np.ndarray      # (Q,) int64 points each placement produced
 
     @property
@@ -59,19 +63,18 @@ class LightPool:
         return len(self.points) == 0
 
 
-def map_density(rgb: np.ndarray) -> np.ndarray:
-    """Texel values D = luminance * sin(theta_y) of an (H, W, C) map on envmap's grid
-    (texel y at theta = pi y / (H - 1)); negative channels clamp to zero."""
+def map_luminance(rgb: np.ndarray) -> np.ndarray:
+    """(H, W) luminance of an (H, W, C) map; negative channels clamp to zero."""
     from trihex.density import LUMINANCE
     rgb = np.maximum(np.asarray(rgb, np.float64), 0.0)
     rgb = rgb[..., :3] if rgb.shape[-1] >= 3 else np.repeat(rgb[..., :1], 3, axis=-1)
-    h = rgb.shape[0]
-    return (rgb @ LUMINANCE) * np.sin(np.arange(h) / max(h - 1, 1) * np.pi)[:, None]
+    lum = rgb @ LUMINANCE
+    return np.repeat(lum, 2, axis=0) if lum.shape[0] < 2 else lum
 
 
 def bilinear(values: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """envmap's interpolation of texel values (H, W) at (M, 2) points (u periodic, texel
-    x centred at u = (x + 1/2) / W; v = y / (H - 1), rows align with the edges)."""
+    """envmap's interpolation of texel values (H, W) at (M, 2) lat-long points (u periodic,
+    texel x centred at u = (x + 1/2) / W; v = y / (H - 1), rows align with the poles)."""
     h, w = values.shape
     fx = uv[:, 0] * w - 0.5
     fy = np.clip(uv[:, 1] * (h - 1), 0, h - 1)
@@ -86,22 +89,36 @@ def bilinear(values: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return top * (1 - ty) + bot * ty
 
 
-def bilinear_density(values: np.ndarray):
-    """A Density on (u, v) equal to ``bilinear(values)``: its mean is the exact integral
-    (periodic u; trapezoid rows in v) and its max pyramid bounds the interpolant (cell
-    (r, c) of an (H - 1) x W grid holds the max of texel rows r, r + 1 and columns c - 1..c + 1)."""
+def latlong(st: np.ndarray) -> np.ndarray:
+    """Equal-area (s, t) = (phi / 2 pi, (1 - cos theta) / 2) -> lat-long (u, v)."""
+    return np.stack([st[:, 0], np.arccos(np.clip(1 - 2 * st[:, 1], -1, 1)) / np.pi], axis=-1)
+
+
+def equal_area_density(lum: np.ndarray, rows: int | None = None):
+    """A Density on the equal-area square: D(s, t) = bilinear luminance at the direction.
+
+    Uniform on the sphere is uniform in (s, t) (Archimedes), so D carries no sin(theta)
+    factor. Its max pyramid holds, for cell (r, c) of a rows x W grid, the max of the
+    texels the interpolant reads there (texel rows spanning the cell's theta range plus
+    one, columns c - 1..c + 1); its mean is a fine midpoint quadrature (any constant
+    works: the emitter reports D / mean, the density the points follow).
+    """
     import dataclasses
     from trihex.density import from_image
-    if values.shape[0] < 2:
-        values = np.repeat(values, 2, axis=0)
-    h = values.shape[0]
-    rows = np.maximum(values[:-1], values[1:])
-    cover = np.maximum(rows, np.maximum(np.roll(rows, 1, axis=1), np.roll(rows, -1, axis=1)))
-    trap = np.full(h, 1.0 / (h - 1))
-    trap[[0, -1]] *= 0.5
-    mean = float(trap @ values.mean(axis=1))
-    base = from_image(cover, name="envmap density bound")
-    return dataclasses.replace(base, evaluate=lambda uv: bilinear(values, uv), mean=mean,
+    h, w = lum.shape
+    rows = rows or h
+    edges = np.arccos(np.clip(1 - 2 * np.arange(rows + 1) / rows, -1, 1)) / np.pi * (h - 1)
+    lo = np.floor(edges[:-1]).astype(np.int64)
+    hi = np.minimum(np.floor(edges[1:]).astype(np.int64) + 1, h - 1)
+    cols = np.maximum(lum, np.maximum(np.roll(lum, 1, axis=1), np.roll(lum, -1, axis=1)))
+    # running max over texel rows lo..hi of every cell row (reduceat over sorted starts)
+    bound = np.stack([cols[a:b + 1].max(axis=0) for a, b in zip(lo, hi)])
+    g = (np.arange(4 * rows) + 0.5) / (4 * rows)
+    gs = (np.arange(2 * w) + 0.5) / (2 * w)
+    grid = np.stack(np.meshgrid(gs, g), -1).reshape(-1, 2)
+    mean = float(bilinear(lum, latlong(grid)).mean())
+    base = from_image(bound, name="envmap density bound")
+    return dataclasses.replace(base, evaluate=lambda st: bilinear(lum, latlong(st)), mean=mean,
                                name="envmap density", positive=False)
 
 
@@ -115,25 +132,26 @@ def pool_sets(requested: int, sample_count: int) -> int:
 
 @lru_cache(maxsize=8)
 def light_pool(path: str, mtime: float, sample_count: int, sets: int, seed: int,
-               table: str) -> LightPool:
-    """The pool for one map file (``mtime`` keys the cache), S, Q, seed and offset table."""
+               table: str, count: str = "exact") -> LightPool:
+    """The pool for one map file (``mtime`` keys the cache), S, Q, seed, offset table and
+    count rule ('exact': exact intensity, random count; 'fixed': S points per set)."""
     import mitsuba as mi
     from trihex.adaptive_exact import ExactSampler
     from trihex.lut import load_lut
-    dens = map_density(np.array(mi.Bitmap(path), dtype=np.float64))
+    dens = map_luminance(np.array(mi.Bitmap(path), dtype=np.float64))
     q = pool_sets(sets, sample_count)
     if not (dens > 0).any():
         return LightPool(np.zeros((0, 2), np.float32), np.zeros(q, np.uint32),
                          np.zeros(q, np.uint32), np.ones(q, np.float32),
                          np.zeros(dens.shape, np.float32), np.zeros(q, np.int64))
-    density = bilinear_density(dens)
+    density = equal_area_density(dens)
     plan = ExactSampler(float(sample_count), density, load_lut(table))
     if sample_count * dens.max() / density.mean > plan.intensity_cap:
         raise _error(f"{path}: peak/mean {dens.max() / density.mean:.3g} exceeds the depth "
                      "guard's density at this sample_count")
     pdf_uv = dens / density.mean
     rng = np.random.default_rng(np.random.SeedSequence([seed, sample_count, 0xE4E4]))
-    pts, owner = plan.sample_sets(q, rng, fixed=True)
+    pts, owner = plan.sample_sets(q, rng, fixed=count == "fixed")
     counts = np.bincount(owner, minlength=q)
     # random order within each set; a set with n > S keeps its first S (a random subset)
     order = np.lexsort((rng.random(len(owner)), owner))
@@ -171,6 +189,10 @@ def make_emitter_class(mi, dr):
             if requested < 1:
                 raise _error(f"property 'sets' must be >= 1 (got {requested})")
             self.table = str(props.get("table", "blue"))
+            self.count = str(props.get("count", "exact"))
+            if self.count not in COUNTS:
+                raise _error(f"property 'count' must be one of {', '.join(COUNTS)} "
+                             f"(got '{self.count}')")
             seed = int(props.get("seed", 0))
             inner = {"type": "envmap", "filename": self.filename,
                      "scale": float(props.get("scale", 1.0))}
@@ -181,7 +203,7 @@ def make_emitter_class(mi, dr):
             self.to_world = mi.Transform4f(to_world)
             self.to_local = mi.Transform4f(to_world.inverse())
             pool = light_pool(self.filename, os.path.getmtime(self.filename), self.S, requested,
-                              seed, self.table)
+                              seed, self.table, self.count)
             self.stats = {"sets": len(pool.used), "mean_count": float(pool.counts.mean()),
                           "overflow_sets": int((pool.counts > self.S).sum())}
             self.Q = len(pool.used)
@@ -196,7 +218,9 @@ def make_emitter_class(mi, dr):
             self.m_flags = mi.EmitterFlags.Infinite | mi.EmitterFlags.SpatiallyVarying
 
         # -- helpers -------------------------------------------------------------------
-        def _pdf_uv_solid(self, uv, sin_theta, active):
+        def _pdf_solid(self, u, cos_theta, active):
+            """D(s, t) / mean / (4 pi) at lat-long u and cos(theta): the solid-angle pdf."""
+            uv = mi.Point2f(u, dr.safe_acos(cos_theta) * (1 / dr.pi))
             fx = uv.x * self.W - 0.5
             fy = dr.clip(uv.y * (self.H - 1), 0, self.H - 1)
             x0f = dr.floor(fx)
@@ -212,8 +236,7 @@ def make_emitter_class(mi, dr):
             bot = dr.lerp(dr.gather(mi.Float, t, r1 + x0, active),
                           dr.gather(mi.Float, t, r1 + x1, active), tx)
             p = dr.lerp(top, bot, ty)
-            return dr.select(active & (sin_theta > 0),
-                             p / (2 * dr.pi * dr.pi * dr.maximum(sin_theta, 1e-12)), 0.0)
+            return dr.select(active, p * (0.25 / dr.pi), 0.0)
 
         # -- emitter interface ---------------------------------------------------------
         def sample_direction(self, it, sample, active=True):
@@ -221,17 +244,17 @@ def make_emitter_class(mi, dr):
             j = mi.UInt32(dr.minimum(sample.x * self.S, self.S - 1))
             valid = mi.Bool(active) & (j < dr.gather(mi.UInt32, self.used, q, active))
             idx = dr.gather(mi.UInt32, self.start, q, valid) + j
-            uv = dr.gather(mi.Point2f, self.points, idx, valid)
-            theta, phi = uv.y * dr.pi, uv.x * (2 * dr.pi)
-            st, ct = dr.sincos(theta)
-            sp, cp = dr.sincos(phi)
+            st_ = dr.gather(mi.Point2f, self.points, idx, valid)     # equal-area (s, t)
+            ct = 1 - 2 * st_.y
+            st = dr.safe_sqrt(1 - ct * ct)
+            sp, cp = dr.sincos(st_.x * (2 * dr.pi))
             d = self.to_world @ mi.Vector3f(sp * st, ct, -cp * st)
             ds = dr.zeros(mi.DirectionSample3f)
             ds.p = it.p + d * FAR
             ds.n = -d
-            ds.uv = uv
+            ds.uv = mi.Point2f(st_.x, dr.safe_acos(ct) * (1 / dr.pi))
             ds.time = it.time
-            ds.pdf = self._pdf_uv_solid(uv, st, valid)
+            ds.pdf = self._pdf_solid(st_.x, ct, valid)
             ds.delta = mi.Bool(False)
             ds.d = d
             ds.dist = mi.Float(FAR)
@@ -249,9 +272,7 @@ def make_emitter_class(mi, dr):
             v = self.to_local @ ds.d
             u = dr.atan2(v.x, -v.z) * (0.5 / dr.pi)
             u = dr.select(u < 0, u + 1, u)
-            vv = dr.safe_acos(v.y) * (1 / dr.pi)
-            sin_theta = dr.safe_sqrt(1 - v.y * v.y)
-            return self._pdf_uv_solid(mi.Point2f(u, vv), sin_theta, mi.Bool(active))
+            return self._pdf_solid(u, dr.clip(v.y, -1, 1), mi.Bool(active))
 
         def eval(self, si, active=True):
             return self.inner.eval(si, active)

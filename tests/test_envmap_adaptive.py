@@ -5,7 +5,7 @@ from scipy import stats
 
 from trihex.adaptive_exact import ExactSampler
 from trihex.density import DensityError, from_callable, from_image
-from trihex.envmap import bilinear, bilinear_density, map_density
+from trihex.envmap import bilinear, equal_area_density, latlong, map_luminance
 from trihex.lut import load_lut
 
 
@@ -56,22 +56,23 @@ def test02_exact_needs_an_image_and_a_positive_count(lut):
         ExactSampler(0.0, from_image(blob()), lut)
 
 
-def test03_bilinear_density(lut):
+def test03_equal_area_density():
     rgb = np.random.default_rng(1).random((6, 10, 3))
-    values = map_density(rgb)
-    assert np.allclose(values[[0, -1]], 0.0)                 # sin(theta) at the poles
-    d = bilinear_density(values)
-    # mean = integral of the interpolant (fine midpoint quadrature)
-    g = (np.arange(400) + 0.5) / 400
-    uv = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-    vals = bilinear(values, uv)
-    assert abs(vals.mean() - d.mean) < 1e-4 * d.mean
-    # texel centres reproduce the texels (u = (x + 1/2) / W, v = y / (H - 1))
+    lum = map_luminance(rgb)
+    # texel centres reproduce the texels (u = (x + 1/2) / W; v = y / (H - 1))
     centres = np.array([[(3 + 0.5) / 10, 2 / 5], [(9 + 0.5) / 10, 4 / 5]])
-    assert np.allclose(bilinear(values, centres), [values[2, 3], values[4, 9]])
+    assert np.allclose(bilinear(lum, centres), [lum[2, 3], lum[4, 9]])
+    d = equal_area_density(lum)
+    g = (np.arange(400) + 0.5) / 400
+    st = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    vals = d.evaluate(st)
+    assert np.allclose(vals, bilinear(lum, latlong(st)))
+    assert abs(vals.mean() - d.mean) < 2e-3 * d.mean          # the reported mean integrates D
     # the max pyramid bounds the interpolant over every box
-    bound = d.box_max(uv, 0.01)
-    assert (bound >= vals - 1e-12).all()
+    for half in (0.002, 0.01, 0.1):
+        assert (d.box_max(st, half) >= vals - 1e-12).all()
+    # (s, t) = (phi / 2 pi, (1 - cos theta) / 2): the equator is t = 1/2, v = 1/2
+    assert np.allclose(latlong(np.array([[0.3, 0.5]])), [[0.3, 0.5]])
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +122,18 @@ def test04_emitter_integrates_maps(mi, tmp_path):
     # pdf_direction returns what sample_direction reported
     pdf = np.array(em.pdf_direction(it, ds))
     reported = np.array(ds.pdf)
-    assert (reported > 0).all()
-    assert np.allclose(pdf, reported, rtol=2e-3)
+    filled = reported > 0                                     # exact count: some slots empty
+    assert 0.9 < filled.mean() < 1 and np.all(weight.reshape(3, -1)[:, ~filled] == 0)
+    assert np.allclose(pdf[filled], reported[filled], rtol=2e-3)
+
+
+@pytest.mark.parametrize("count", ["exact", "fixed"])
+def test04b_pool_counts(mi, tmp_path, count):
+    path = write_map(tmp_path / "b.exr", np.repeat(blob()[..., None], 3, axis=-1) + 0.01)
+    em = mi.load_dict({"type": "trihex_envmap", "filename": str(path), "sample_count": 32,
+                       "sets": 256, "count": count})
+    assert abs(em.stats["mean_count"] - 32) < (0.5 if count == "exact" else 1e-9)
+    assert (em.stats["overflow_sets"] > 0) == (count == "exact")
 
 
 def test05_pdf_integrates_to_one(mi, tmp_path):
@@ -167,6 +178,8 @@ def test07_bad_properties(mi, tmp_path):
         mi.load_dict({"type": "trihex_envmap", "filename": str(path), "sample_count": 0})
     with pytest.raises(RuntimeError, match="unknown property"):
         mi.load_dict({"type": "trihex_envmap", "filename": str(path), "bogus": 1})
+    with pytest.raises(RuntimeError, match="count"):
+        mi.load_dict({"type": "trihex_envmap", "filename": str(path), "count": "some"})
 
 
 def test08_sampler_slot_codes(mi):
