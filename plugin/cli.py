@@ -218,7 +218,7 @@ def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None
         print(f"{scene:<{width}} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} "
               f"{ratio}")
     for key, b in bias.items():
-        print(f"bias {key}: mean of {b['renders']} trihex renders at {b['spp']} spp, "
+        print(f"bias {key}: mean of {b['renders']} renders at {b['spp']} spp, "
               f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
 
 
@@ -231,13 +231,17 @@ def cmd_study_envmap(args) -> None:
     spps = _spp_list(args.spp)
     out = _output_dir(args.out)
     try:
-        rows, bias = envmap_study(out, maps=maps, spps=spps, seeds=args.seeds or 3,
+        rows, bias, chi2 = envmap_study(out, maps=maps, spps=spps, seeds=args.seeds or 3,
                                   res=args.res or 96, samplers=samplers,
                                   bias_renders=args.bias_renders, progress=not args.quiet)
     except rd.RenderError as exc:
         raise CLIError(str(exc)) from None
     summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
     _print_render_summary(summ, bias, "map/object/strategy", 28)
+    for m, c in chi2.items():
+        print(f"chi2 {rd.ADAPTIVE_LIGHT} {m}: {c['points']} pool directions (S = "
+              f"{c['sample_count']}, {c['sets']} sets) vs pdf_direction: p = {c['p_value']:.3g}, "
+              + ("passed" if c["passed"] else "REJECTED"))
     print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
 
 

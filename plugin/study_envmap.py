@@ -129,15 +129,19 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                         bias[f"{sampler}|{m}/{obj}/{strat}"] = bias_check(
                             out, OBJECTS[obj], res, renders=bias_renders, sampler=sampler,
                             progress=False, params=params)
+    chi2 = {}
+    if rd.ADAPTIVE_LIGHT in samplers:
+        for m in maps:
+            chi2[m] = chi2_pool(paths[m])
     save_csv(out / "envmap.csv", ["map", "object", "strategy", "sampler", "spp", "seed", "mse",
                                   "seconds"],
              [[r["map"], r["object"], r["strategy"], r["sampler"], r["spp"], r["seed"],
                f"{r['mse']:.6e}", f"{r['seconds']:.4f}"] for r in rows])
     (out / "envmap_summary.json").write_text(json.dumps({
-        "maps": stats, "bias": bias, "load_seconds": load_seconds, "mean": summarize(
+        "maps": stats, "bias": bias, "chi2": chi2, "load_seconds": load_seconds, "mean": summarize(
         [dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])}, indent=1))
     chart(out, rows, maps, objects, strategies)
-    return rows, bias
+    return rows, bias, chi2
 
 
 def chart(out: Path, rows: list[dict], maps, objects, strategies) -> None:
@@ -173,8 +177,8 @@ def chi2_pool(path: Path, sample_count: int = 64, sets: int = 4096, res: int = 4
               ires: int = 64) -> dict:
     """mitsuba.chi2 test of trihex_envmap's light pool against its ``pdf_direction``.
 
-    The pool is a finite set: every one of its sets x sample_count directions is fed to
-    the histogram exactly once (the sample function ignores chi2's own uniform inputs),
+    The pool is a finite set: every filled slot of its sets x sample_count is fed to the
+    histogram exactly once (the sample function ignores chi2's own uniform inputs),
     so the test compares the placed points with the density the emitter reports.
     Blue-noise sets give a chi^2 below its degrees of freedom by construction: only a
     rejection is informative. ``ires`` 64 sub-cells per cell side: at chi2's default 4 the
@@ -185,14 +189,17 @@ def chi2_pool(path: Path, sample_count: int = 64, sets: int = 4096, res: int = 4
     from mitsuba import chi2
     em = mi.load_dict({"type": rd.ADAPTIVE_LIGHT, "filename": str(path),
                        "sample_count": sample_count, "sets": sets})
-    total = em.Q * em.S
     q = np.repeat(np.arange(em.Q), em.S)
     j = np.tile(np.arange(em.S), em.Q)
     codes = mi.Point2f(((j + 0.5) / em.S).astype(np.float32),
                        ((q + 0.5) / em.Q).astype(np.float32))
+    ds = em.sample_direction(dr.zeros(mi.Interaction3f, len(q)), codes)[0]
+    filled = np.nonzero(np.array(ds.pdf) > 0)[0]            # empty slots place no point
+    dirs = dr.gather(mi.Vector3f, ds.d, mi.UInt32(filled))
+    total = len(filled)
 
     def sample(_):
-        return em.sample_direction(dr.zeros(mi.Interaction3f, total), codes)[0].d
+        return dirs
 
     def pdf(d):
         ds = dr.zeros(mi.DirectionSample3f, dr.width(d))
@@ -203,5 +210,6 @@ def chi2_pool(path: Path, sample_count: int = 64, sets: int = 4096, res: int = 4
                               sample_dim=2, sample_count=total, res=res, ires=ires)
     ok = test.run(significance_level=0.01, quiet=True)
     return {"map": path.stem, "sample_count": em.S, "sets": em.Q, "points": total,
+            "slots": len(q),
             "p_value": float(test.p_value) if test.p_value is not None else None,
             "passed": bool(ok)}

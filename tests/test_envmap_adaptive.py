@@ -213,3 +213,11 @@ def test09_render_unbiased_against_envmap(mi, tmp_path):
     assert np.isfinite(means).all()
     se = means.std(ddof=1) / np.sqrt(len(means))
     assert abs(means.mean() - ref.mean()) < 4 * se + 2e-3 * ref.mean()
+
+
+def test10_chi2_of_the_pool(mi, tmp_path):
+    """mitsuba.chi2 of the pool's directions against pdf_direction (study helper)."""
+    from trihex.study_envmap import chi2_pool
+    path = write_map(tmp_path / "b.exr", np.repeat(blob()[..., None], 3, axis=-1) + 0.02)
+    res = chi2_pool(path, sample_count=16, sets=1024, res=16, ires=32)
+    assert res["passed"] and res["points"] > 0.9 * res["slots"]
