@@ -81,10 +81,16 @@ def print_rows(rows: list[dict]) -> None:
 
 def render_overhead(scene: str = "path_box", res: int = 256, spp: int = 64, repeats: int = 3,
                     samplers=("independent", "trihex")) -> list[dict]:
-    """Render time per sampler (best of ``repeats`` after a warm-up), same run, llvm_ad_rgb."""
+    """Render time per sampler (best of ``repeats`` after a warm-up), same run, llvm_ad_rgb;
+    ``load_seconds``: the scene load (for trihex_envmap: its light-pool build)."""
+    import time
     from trihex import render as rd
     rd.use_variant()
-    scenes = {s: rd.load_scene(scene, s, spp, res) for s in samplers}
+    scenes, load = {}, {}
+    for s in samplers:
+        t = time.perf_counter()
+        scenes[s] = rd.load_scene(scene, s, spp, res)
+        load[s] = time.perf_counter() - t
     for s, sc in scenes.items():
         rd.render(sc, spp, seed=0)                # compile + trihex bank
     best = {s: np.inf for s in samplers}
@@ -93,11 +99,13 @@ def render_overhead(scene: str = "path_box", res: int = 256, spp: int = 64, repe
             best[s] = min(best[s], rd.render(sc, spp, seed=1 + k)[1])
     base = best[samplers[0]]
     return [{"scene": scene, "res": res, "spp": spp, "sampler": s, "seconds": best[s],
-             "time_vs_independent": best[s] / base} for s in samplers]
+             "time_vs_independent": best[s] / base, "load_seconds": load[s]} for s in samplers]
 
 
 def print_render_rows(rows: list[dict]) -> None:
-    print(f"{'render (llvm_ad_rgb, best of 3)':<34} {'sampler':>12} {'seconds':>9} {'x indep.':>9}")
+    print(f"{'render (llvm_ad_rgb, best of 3)':<34} {'sampler':>13} {'seconds':>9} {'x indep.':>9} "
+          f"{'load s':>7}")
     for r in rows:
         label = f"{r['scene']} {r['res']}^2 {r['spp']} spp"
-        print(f"{label:<34} {r['sampler']:>12} {r['seconds']:>9.3f} {r['time_vs_independent']:>9.3f}")
+        print(f"{label:<34} {r['sampler']:>13} {r['seconds']:>9.3f} {r['time_vs_independent']:>9.3f} "
+              f"{r['load_seconds']:>7.2f}")

@@ -154,7 +154,9 @@ def cmd_bench(args) -> None:
         from trihex.render import RenderError
         try:
             print_render_rows(render_overhead(repeats=args.repeats)
-                              + render_overhead("env_diffuse", repeats=args.repeats))
+                              + render_overhead("env_diffuse", repeats=args.repeats,
+                                                samplers=("independent", "trihex",
+                                                          "trihex_envmap")))
         except RenderError as exc:
             raise CLIError(str(exc)) from None
 
@@ -421,8 +423,9 @@ def make_parser() -> argparse.ArgumentParser:
                    "of these comma-separated tables, as ratios to the first (e.g. "
                    "blue-type,step,ramp: is the runtime independent of the target?)")
     b.add_argument("--render", action="store_true",
-                   help="also time 256^2, 64 spp renders (path_box, and env_diffuse = envmap "
-                   "warp) with trihex against Mitsuba's independent sampler (llvm_ad_rgb)")
+                   help="also time 256^2, 64 spp renders (path_box; env_diffuse = envmap warp, "
+                   "and method (b) trihex_envmap with its pool build time) with trihex "
+                   "against Mitsuba's independent sampler (llvm_ad_rgb)")
     b.set_defaults(func=cmd_bench)
 
     sub.add_parser("build", help="build tables (offline builder; see 'trihex build --help')",

@@ -130,7 +130,7 @@ def pool_sets(requested: int, sample_count: int) -> int:
     return n
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=32)
 def light_pool(path: str, mtime: float, sample_count: int, sets: int, seed: int,
                table: str, count: str = "exact") -> LightPool:
     """The pool for one map file (``mtime`` keys the cache), S, Q, seed, offset table and

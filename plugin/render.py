@@ -54,14 +54,15 @@ def use_variant(variant: str = DEFAULT_VARIANT):
 ADAPTIVE_LIGHT = "trihex_envmap"
 
 
-def load_scene(name: str, sampler: str, spp: int, res: int, **params):
+def load_scene(name: str, sampler: str, spp: int, res: int, light_seed: int = 0, **params):
     """Load ``scenes/NAME.xml`` with the sampler type, spp and resolution substituted.
 
     ``sampler`` 'trihex:TABLE' is the trihex sampler reading offset table TABLE (e.g.
     'trihex:step'); its ``table`` property is added to the scene's sampler element.
     ``sampler`` 'trihex_envmap' (environment scenes with the ``direct`` integrator) swaps
     the scene's ``envmap`` for ``trihex_envmap`` with sample_count = spp x emitter_samples
-    and gives the trihex sampler the matching ``emitter_slots`` (2D dimensions 1..K).
+    and gives the trihex sampler the matching ``emitter_slots`` (2D dimensions 1..K);
+    ``light_seed`` seeds its light pool.
     """
     import mitsuba as mi
     path = scenes_dir() / f"{name}.xml"
@@ -89,7 +90,8 @@ def load_scene(name: str, sampler: str, spp: int, res: int, **params):
         extra += ('<string name="emitter_slots" value="'
                   + ",".join(str(d) for d in range(1, k + 1)) + '"/>')
         xml = xml.replace(emitter, f'<emitter type="{ADAPTIVE_LIGHT}"><integer '
-                          f'name="sample_count" value="{spp * k}"/>'
+                          f'name="sample_count" value="{spp * k}"/><integer name="seed" '
+                          f'value="{int(light_seed)}"/>'
                           + (f'<string name="table" value="{table}"/>' if table else ""))
     xml = xml.replace(count, count + extra)
     resolver = mi.file_resolver()

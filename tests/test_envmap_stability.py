@@ -1,4 +1,4 @@
-"""Environment lighting through the trihex sampler where methods fail (envmap issue, (a))."""
+"""Environment lighting where methods fail (envmap issue): (a) trihex through envmap, (b) trihex_envmap."""
 import os
 
 import numpy as np
@@ -12,16 +12,25 @@ llvm_only = pytest.mark.skipif(not os.environ.get("DRJIT_LIBLLVM_PATH"),
                                reason="needs LLVM 19: run through `make test`")
 
 
-def _scene(bitmap, sampler="trihex", spp=16, res=8, bsdf_samples=0):
+def _scene(bitmap, sampler="trihex", spp=16, res=8, bsdf_samples=0, adaptive_dir=None):
+    """The floor under a map; ``adaptive_dir``: method (b), the map written there as EXR and
+    lit by trihex_envmap (sample_count = spp) fed slot codes by the trihex sampler."""
     t = mi.ScalarTransform4f()
+    emitter = {"type": "envmap", "bitmap": mi.Bitmap(np.asarray(bitmap, np.float32))}
+    sampler_props = {"type": sampler, "sample_count": spp}
+    if adaptive_dir is not None:
+        path = str(adaptive_dir / f"map{np.asarray(bitmap).shape[:2]}.exr")
+        mi.Bitmap(np.asarray(bitmap, np.float32)).write(path)
+        emitter = {"type": "trihex_envmap", "filename": path, "sample_count": spp, "sets": 256}
+        sampler_props = {"type": "trihex", "sample_count": spp, "emitter_slots": "1"}
     return mi.load_dict({
         "type": "scene",
         "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": bsdf_samples},
         "sensor": {"type": "orthographic", "to_world": t.look_at([0, 1, 0], [0, 0, 0], [0, 0, 1]),
                    "film": {"type": "hdrfilm", "width": res, "height": res,
                             "rfilter": {"type": "box"}},
-                   "sampler": {"type": sampler, "sample_count": spp}},
-        "emitter": {"type": "envmap", "bitmap": mi.Bitmap(np.asarray(bitmap, np.float32))},
+                   "sampler": sampler_props},
+        "emitter": emitter,
         "floor": {"type": "rectangle", "to_world": t.rotate([1, 0, 0], -90).scale(10),
                   "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.5}}}})
 
@@ -29,8 +38,9 @@ def _scene(bitmap, sampler="trihex", spp=16, res=8, bsdf_samples=0):
 @pytest.fixture
 def llvm():
     mi.set_variant("llvm_ad_rgb")
-    from trihex.sampler import register
-    register()
+    from trihex import envmap, sampler
+    sampler.register()
+    envmap.register()
 
 
 @llvm_only
@@ -45,19 +55,34 @@ def test01_constant_map_closed_form(llvm, spp, shape):
 
 
 @llvm_only
-def test02_black_map_gives_a_zero_image(llvm):
-    img = np.array(mi.render(_scene(np.zeros((8, 16, 3)), bsdf_samples=1)))
+@pytest.mark.parametrize("spp", [1, 1024])
+@pytest.mark.parametrize("shape", [(8, 16), (2, 4)])
+def test01b_constant_map_closed_form_adaptive(llvm, tmp_path, spp, shape):
+    """The same with method (b): trihex_envmap at 1 and 1024 spp, also on a 4 x 2 map."""
+    img = np.array(mi.render(_scene(np.full(shape + (3,), 0.7), spp=spp, adaptive_dir=tmp_path)))
+    assert np.isfinite(img).all() and img.min() >= 0
+    tol = 0.08 if spp == 1 else 0.003             # 1 spp: the count of one light sample varies
+    assert abs(img.mean() - 0.35) < tol
+
+
+@llvm_only
+@pytest.mark.parametrize("adaptive", [False, True])
+def test02_black_map_gives_a_zero_image(llvm, tmp_path, adaptive):
+    img = np.array(mi.render(_scene(np.zeros((8, 16, 3)), bsdf_samples=1,
+                                    adaptive_dir=tmp_path if adaptive else None)))
     assert np.isfinite(img).all() and img.max() == 0
 
 
 @llvm_only
-def test03_sun_of_ten_thousand_times_the_mean(llvm):
+def test03_sun_of_ten_thousand_times_the_mean(llvm, tmp_path):
     sun = np.full((64, 128, 3), 0.1)
     sun[10, 40] = 0.1 * 1e4 * 64 * 128 / 100
     means = {s: np.array(mi.render(_scene(sun, sampler=s, spp=256, res=16))).mean()
              for s in ("independent", "trihex")}
+    means["b"] = np.array(mi.render(_scene(sun, spp=256, res=16, adaptive_dir=tmp_path))).mean()
     assert np.isfinite(list(means.values())).all()
     assert abs(means["trihex"] / means["independent"] - 1) < 0.02
+    assert abs(means["b"] / means["independent"] - 1) < 0.02
 
 
 def test04_bad_texels_are_counted(tmp_path):
