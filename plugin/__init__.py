@@ -1,16 +1,24 @@
 """trihex: tile-based sampling with user-specified Fourier spectra (Wachtel et al. 2014).
 
 ``trihex.sample`` draws point sets; importing trihex after ``mi.set_variant(...)``
-registers the Mitsuba sampler ``trihex`` (or call ``trihex.register()`` later).
+registers the Mitsuba plugins ``trihex`` (sampler) and ``trihex_envmap`` (emitter), or call
+``trihex.register()`` later.
 """
 import sys
 
 __version__ = "0.1.0"
 
 from trihex.sampling import sample  # noqa: E402
-from trihex.sampler import register  # noqa: E402
 
 __all__ = ["sample", "register", "__version__"]
+
+
+def register(variant: str | None = None) -> None:
+    """Register the sampler ``trihex`` and the emitter ``trihex_envmap`` with Mitsuba for
+    ``variant`` (default: the active one)."""
+    from trihex import envmap, sampler
+    sampler.register(variant)
+    envmap.register()
 
 
 def _register_if_variant_active() -> None:

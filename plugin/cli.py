@@ -235,7 +235,8 @@ def cmd_study_envmap(args) -> None:
     try:
         rows, bias, chi2 = envmap_study(out, maps=maps, spps=spps, seeds=args.seeds or 3,
                                   res=args.res or 96, samplers=samplers,
-                                  bias_renders=args.bias_renders, progress=not args.quiet)
+                                  bias_renders=args.bias_renders, chi2_sets=args.chi2_sets,
+                                  progress=not args.quiet)
     except rd.RenderError as exc:
         raise CLIError(str(exc)) from None
     summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
@@ -395,6 +396,9 @@ def make_parser() -> argparse.ArgumentParser:
     st.add_argument("--maps", default=None,
                     help="envmap: comma-separated maps of scenes/envmaps or .exr paths "
                     "(default sunset,courtyard,forest,sunrise,studio)")
+    st.add_argument("--chi2-sets", type=int, default=4096,
+                    help="envmap: light-pool sets (64 samples each) of the chi^2 test of "
+                    "trihex_envmap per map (default 4096; 0 = off)")
     st.add_argument("--bias-renders", type=int, default=16,
                     help="pixel / envmap: trihex renders of the bias check (default 16; 0 = off)")
     st.add_argument("--images", action="store_true", help="pixel: also write 16-spp PNGs")

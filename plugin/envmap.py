@@ -138,7 +138,13 @@ def light_pool(path: str, mtime: float, sample_count: int, sets: int, seed: int,
     import mitsuba as mi
     from trihex.adaptive_exact import ExactSampler
     from trihex.lut import load_lut
-    dens = map_luminance(np.array(mi.Bitmap(path), dtype=np.float64))
+    rgb = np.array(mi.Bitmap(path), dtype=np.float64)
+    bad = {"NaN": int(np.isnan(rgb).any(-1).sum()), "infinite": int(np.isinf(rgb).any(-1).sum())}
+    if any(bad.values()):
+        what = ", ".join(f"{n} {k}" for k, n in bad.items() if n)
+        raise _error(f"environment map {path} has {what} texels; radiance must be finite "
+                     "(fix or clamp the map)")
+    dens = map_luminance(rgb)
     q = pool_sets(sets, sample_count)
     if not (dens > 0).any():
         return LightPool(np.zeros((0, 2), np.float32), np.zeros(q, np.uint32),

@@ -74,9 +74,11 @@ def check_map(path: Path) -> dict:
 
 def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3, res: int = 96,
                  samplers=SAMPLERS, objects=tuple(OBJECTS), strategies=tuple(STRATEGIES),
-                 bias_renders: int = 16, progress: bool = True) -> tuple[list[dict], dict]:
-    """Render, measure, chart; returns the CSV rows and the trihex bias check per map and
-    configuration (z of the mean of ``bias_renders`` 16-spp renders)."""
+                 bias_renders: int = 16, chi2_sets: int = 4096, progress: bool = True
+                 ) -> tuple[list[dict], dict, dict]:
+    """Render, measure, chart; returns the CSV rows, the bias check of trihex (a) and (b)
+    per map and configuration (z of the mean of ``bias_renders`` 16-spp renders) and the
+    chi^2 test of (b)'s light pool per map (64 samples x ``chi2_sets`` sets; 0 = none)."""
     import mitsuba as mi
     from trihex.cli import save_csv
     paths = {m: map_path(m) for m in maps}
@@ -130,9 +132,9 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                             out, OBJECTS[obj], res, renders=bias_renders, sampler=sampler,
                             progress=False, params=params)
     chi2 = {}
-    if rd.ADAPTIVE_LIGHT in samplers:
+    if rd.ADAPTIVE_LIGHT in samplers and chi2_sets > 0:
         for m in maps:
-            chi2[m] = chi2_pool(paths[m])
+            chi2[m] = chi2_pool(paths[m], sets=chi2_sets)
     save_csv(out / "envmap.csv", ["map", "object", "strategy", "sampler", "spp", "seed", "mse",
                                   "seconds"],
              [[r["map"], r["object"], r["strategy"], r["sampler"], r["spp"], r["seed"],

@@ -180,6 +180,11 @@ def test07_bad_properties(mi, tmp_path):
         mi.load_dict({"type": "trihex_envmap", "filename": str(path), "bogus": 1})
     with pytest.raises(RuntimeError, match="count"):
         mi.load_dict({"type": "trihex_envmap", "filename": str(path), "count": "some"})
+    rgb = np.ones((4, 8, 3))
+    rgb[1, 2, 0], rgb[2, 3] = np.nan, np.inf
+    bad = write_map(tmp_path / "bad.exr", rgb)
+    with pytest.raises(RuntimeError, match="1 NaN, 1 infinite texels"):
+        mi.load_dict({"type": "trihex_envmap", "filename": str(bad)})
 
 
 def test08_sampler_slot_codes(mi):

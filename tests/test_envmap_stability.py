@@ -21,7 +21,8 @@ def _scene(bitmap, sampler="trihex", spp=16, res=8, bsdf_samples=0, adaptive_dir
     if adaptive_dir is not None:
         path = str(adaptive_dir / f"map{np.asarray(bitmap).shape[:2]}.exr")
         mi.Bitmap(np.asarray(bitmap, np.float32)).write(path)
-        emitter = {"type": "trihex_envmap", "filename": path, "sample_count": spp, "sets": 256}
+        emitter = {"type": "trihex_envmap", "filename": path, "sample_count": spp,
+                   "sets": 4096 if spp < 64 else 64}
         sampler_props = {"type": "trihex", "sample_count": spp, "emitter_slots": "1"}
     return mi.load_dict({
         "type": "scene",
@@ -59,9 +60,10 @@ def test01_constant_map_closed_form(llvm, spp, shape):
 @pytest.mark.parametrize("shape", [(8, 16), (2, 4)])
 def test01b_constant_map_closed_form_adaptive(llvm, tmp_path, spp, shape):
     """The same with method (b): trihex_envmap at 1 and 1024 spp, also on a 4 x 2 map."""
-    img = np.array(mi.render(_scene(np.full(shape + (3,), 0.7), spp=spp, adaptive_dir=tmp_path)))
+    img = np.array(mi.render(_scene(np.full(shape + (3,), 0.7), spp=spp, res=32 if spp == 1 else 8,
+                                    adaptive_dir=tmp_path)))
     assert np.isfinite(img).all() and img.min() >= 0
-    tol = 0.08 if spp == 1 else 0.003             # 1 spp: the count of one light sample varies
+    tol = 0.05 if spp == 1 else 0.003             # 1 spp: 1024 pixels, 0, 1 or 2 light points
     assert abs(img.mean() - 0.35) < tol
 
 
@@ -111,7 +113,8 @@ def test06_tiny_envmap_study(tmp_path):
     import json
     out = tmp_path / "o"
     res = run("study", "envmap", "--maps", "studio", "--spp", "4", "--seeds", "1", "--res", "16",
-              "--samplers", "independent,trihex,trihex_envmap", "--bias-renders", "4", "--quiet",
+              "--samplers", "independent,trihex,trihex_envmap", "--bias-renders", "4",
+              "--chi2-sets", "256", "--quiet",
               "--out", str(out))
     assert res.returncode == 0, res.stderr[-3000:]
     rows = list(csv.DictReader(open(out / "envmap.csv")))
@@ -121,3 +124,4 @@ def test06_tiny_envmap_study(tmp_path):
     assert set(summary["bias"]) == {f"{m}|studio/{o}/{s}" for m in ("trihex", "trihex_envmap")
                                     for o in ("diffuse", "glossy") for s in ("emitter", "mis")}
     assert (out / "envmap_study.png").stat().st_size > 10_000
+    assert summary["chi2"]["studio"]["passed"] and summary["chi2"]["studio"]["sets"] == 256
