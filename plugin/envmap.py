@@ -37,6 +37,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from trihex.registry import check_properties
+
 PLUGIN = "trihex_envmap"
 FAR = 1.0e5                         # distance of the light points (no scene bounding sphere)
 _MAX_POOL_POINTS = 1 << 23          # cap on sets * sample_count
@@ -180,9 +182,7 @@ def make_emitter_class(mi, dr):
 
         def __init__(self, props: "mi.Properties"):
             super().__init__(props)
-            for name in props.keys():
-                if name not in _PROPS:
-                    raise _error(f"unknown property '{name}' (valid: {', '.join(_PROPS)})")
+            check_properties(props, _PROPS, _error)
             if "filename" not in props:
                 raise _error("property 'filename' (the environment map) is required")
             self.filename = str(mi.file_resolver().resolve(props["filename"]))
@@ -311,18 +311,7 @@ def make_emitter_class(mi, dr):
     return TrihexEnvmap
 
 
-_registered: set[str] = set()
-
-
 def register() -> None:
     """Register ``trihex_envmap`` with Mitsuba for the active variant."""
-    import drjit as dr
-    import mitsuba as mi
-    active = mi.variant()
-    if active is None:
-        raise RuntimeError("no Mitsuba variant is active: call mi.set_variant(...) first")
-    if active in _registered:
-        return
-    cls = make_emitter_class(mi, dr)
-    mi.register_emitter(PLUGIN, lambda props: cls(props))
-    _registered.add(active)
+    from trihex.registry import register_plugin
+    register_plugin("emitter", PLUGIN, make_emitter_class)

@@ -33,6 +33,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from trihex.registry import check_properties
+
 PLUGIN = "trihex"
 PROJECTIONS = ("stratified", "trihex")
 _PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots")
@@ -127,9 +129,7 @@ def make_sampler_class(mi, dr):
 
         def __init__(self, props: "mi.Properties"):
             super().__init__(props)
-            for name in props.keys():
-                if name not in _PROPS:
-                    raise _error(f"unknown property '{name}' (valid: {', '.join(_PROPS)})")
+            check_properties(props, _PROPS, _error)
             if "sample_count" in props and props.get("sample_count") <= 0:
                 raise _error(f"property 'sample_count' must be >= 1 (got "
                              f"{props.get('sample_count')})")
@@ -316,20 +316,9 @@ def make_sampler_class(mi, dr):
 
 
 _BELOW_ONE = float(np.float32(1.0) - np.float32(2.0 ** -24))
-_registered: set[str] = set()
 
 
 def register(variant: str | None = None) -> None:
     """Register ``trihex`` with Mitsuba for ``variant`` (default: the active one)."""
-    import drjit as dr
-    import mitsuba as mi
-    if variant is not None:
-        mi.set_variant(variant)
-    active = mi.variant()
-    if active is None:
-        raise RuntimeError("no Mitsuba variant is active: call mi.set_variant(...) first")
-    if active in _registered:
-        return
-    cls = make_sampler_class(mi, dr)
-    mi.register_sampler(PLUGIN, lambda props: cls(props))
-    _registered.add(active)
+    from trihex.registry import register_plugin
+    register_plugin("sampler", PLUGIN, make_sampler_class, variant)

@@ -1,0 +1,31 @@
+"""Registration and property checks shared by the Mitsuba plugins (sampler, emitter)."""
+from __future__ import annotations
+
+from typing import Callable
+
+_registered: set[tuple[str, str]] = set()
+
+
+def check_properties(props, valid: tuple[str, ...], error: Callable[[str], Exception]) -> None:
+    """Raise ``error`` naming the first property not in ``valid``."""
+    for name in props.keys():
+        if name not in valid:
+            raise error(f"unknown property '{name}' (valid: {', '.join(valid)})")
+
+
+def register_plugin(kind: str, name: str, make_class: Callable, variant: str | None = None
+                    ) -> None:
+    """Register ``make_class(mi, dr)`` as Mitsuba plugin ``name`` of ``kind`` ('sampler' or
+    'emitter') for ``variant`` (default: the active one), once per variant."""
+    import drjit as dr
+    import mitsuba as mi
+    if variant is not None:
+        mi.set_variant(variant)
+    active = mi.variant()
+    if active is None:
+        raise RuntimeError("no Mitsuba variant is active: call mi.set_variant(...) first")
+    if (name, active) in _registered:
+        return
+    cls = make_class(mi, dr)
+    getattr(mi, f"register_{kind}")(name, lambda props: cls(props))
+    _registered.add((name, active))
