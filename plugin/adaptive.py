@@ -37,6 +37,14 @@ def _unit_xy(u: np.ndarray) -> np.ndarray:
     return xy
 
 
+def _inside(u: np.ndarray, density: Density) -> np.ndarray:
+    """(M, 2) float64 points of complex unit positions ``u`` that lie in [0,1)^2 and (unless
+    the density is positive everywhere) where the density is > 0."""
+    xy = u.view(np.float64).reshape(-1, 2)           # (re, im) pairs: no copy
+    pts = xy[(u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)]
+    return pts if density.positive else pts[density.evaluate(pts) > 0]
+
+
 def _emit(f, kz_f, rho, slot, pslot, states, lut: Lut, pl, level: int) -> np.ndarray:
     """Unit positions of the kept children of final tiles ``f`` (dither-key rule)."""
     frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
@@ -89,18 +97,24 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                 keep = si + frac[ti] < np.minimum(rho, COLUMNS)
                 column = np.clip(np.bincount(ti[keep], minlength=len(f)) - 1, 0, COLUMNS - 1)
                 tk, sk = ti[keep], si[keep]
-                out.append(pl.to_unit(kz[keep] + lut.lookup(states[f[tk]], sk, column[tk]),
-                                      level + 1))
+                out.append(_inside(pl.to_unit(kz[keep] + lut.lookup(states[f[tk]], sk,
+                                                                     column[tk]), level + 1),
+                                   density))
         else:
             # callables: the children's values are both the refinement test and the means
-            kz = (hx.ALPHA_C * hx.to_complex(anchors))[:, None] + rules.child_position[types]
-            mean, upper = density.box_stats(_unit_xy(pl.to_unit(kz, level + 1)).reshape(-1, 2),
-                                            half)
-            cmax = (rho_scale * area) * upper.reshape(-1, _LAM).max(axis=1)
-            final = (cmax <= COLUMNS) | (level == max_level)
-            f = np.nonzero(final & (cmax > 0))[0]
-            out.append(_emit(f, kz[f], (rho_scale * area) * mean.reshape(-1, _LAM)[f], slot,
-                             pslot, states, lut, pl, level))
+            final = np.empty(len(types), bool)
+            for c in range(0, len(types), CHUNK):
+                sl = slice(c, c + CHUNK)
+                kz = ((hx.ALPHA_C * hx.to_complex(anchors[sl]))[:, None]
+                      + rules.child_position[types[sl]])
+                mean, upper = density.box_stats(
+                    _unit_xy(pl.to_unit(kz, level + 1)).reshape(-1, 2), half)
+                cmax = (rho_scale * area) * upper.reshape(-1, _LAM).max(axis=1)
+                final[sl] = (cmax <= COLUMNS) | (level == max_level)
+                f = np.nonzero(final[sl] & (cmax > 0))[0]
+                out.append(_inside(_emit(f + c, kz[f], (rho_scale * area)
+                                         * mean.reshape(-1, _LAM)[f], slot, pslot, states,
+                                         lut, pl, level), density))
         go = np.nonzero(~final)[0]
         if len(go) == 0:
             break
@@ -113,7 +127,4 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
         anchors, types, states = kids[alive], ktypes[alive], kid_state[alive]
         pslot = np.repeat(slot[go], _LAM)[alive]
         slot = np.tile(np.arange(_LAM), len(go))[alive]
-    u = np.concatenate(out) if out else np.zeros(0, complex)
-    xy = u.view(np.float64).reshape(-1, 2)           # (re, im) pairs: no copy
-    pts = xy[((xy >= 0) & (xy < 1)).all(axis=1)]
-    return pts if density.positive else pts[density.evaluate(pts) > 0]
+    return np.concatenate(out) if out else np.zeros((0, 2))

@@ -49,7 +49,7 @@ class ExactSampler:
     max_level: int = MAX_LEVEL
 
     def __post_init__(self):
-        if self.density.box_max is None:
+        if not self.density.exact_bound:
             raise DensityError("exact adaptive sampling needs an image density (EXR, PNG, .npy "
                                "or an array); tabulate the callable on a grid first")
         if not np.isfinite(self.n) or self.n <= 0:

@@ -13,6 +13,8 @@ from typing import Callable
 import numpy as np
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+#: Safety factor on a callable's tabulated maximum when it bounds a tile (see Density).
+CALLABLE_MARGIN = 1.25
 
 
 class DensityError(ValueError):
@@ -80,8 +82,11 @@ class Density:
     half-size h centred at xy. An image answers from a mean pyramid (the level whose pixel
     matches the box; unbiased over random placements) and a max pyramid (the 2x2 cells
     covering the box: a true upper bound); a callable falls back to its value at the centre.
-    ``box_max(xy, h)`` and ``box_mean(xy, h)`` (images only, else None) are the two halves,
-    so a whole tile can be bounded before its children are looked at.
+    ``box_max(xy, h)`` and ``box_mean(xy, h)`` are the two halves, so a whole tile can be
+    bounded before its children are looked at: for images a true bound and the pyramid mean
+    (``exact_bound``), for callables the max pyramid of their midpoint tabulation (one grid
+    cell wider, x CALLABLE_MARGIN: a bound for densities smooth at the grid's scale) and the
+    callable's value at the centre.
     """
     evaluate: Callable[[np.ndarray], np.ndarray]
     box_stats: BoxQuery
@@ -90,6 +95,7 @@ class Density:
     box_max: Callable[[np.ndarray, float], np.ndarray] | None = None
     box_mean: Callable[[np.ndarray, float], np.ndarray] | None = None
     positive: bool = False                 # > 0 everywhere (no zero-density region to drop)
+    exact_bound: bool = False              # box_max is a true upper bound (images)
 
 
 def _pyramids(img: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -145,7 +151,8 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
     def box_stats(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
         return box_mean(xy, half), box_max(xy, half)
     return Density(evaluate=evaluate, box_stats=box_stats, mean=float(img.mean()), name=name,
-                   box_max=box_max, box_mean=box_mean, positive=bool(img.min() > 0))
+                   box_max=box_max, box_mean=box_mean, positive=bool(img.min() > 0),
+                   exact_bound=True)
 
 
 def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> Density:
@@ -166,8 +173,14 @@ def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> D
     def at_centre(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
         v = evaluate(xy)
         return v, v
+
+    table = from_image(values.reshape(grid, grid), name="callable tabulation")
+
+    def box_max(xy: np.ndarray, half: float) -> np.ndarray:
+        return CALLABLE_MARGIN * table.box_max(xy, half + 1.0 / grid)
     return Density(evaluate=evaluate, box_stats=at_centre, mean=float(values.mean()),
-                   name=getattr(fn, "__name__", "callable"))
+                   name=getattr(fn, "__name__", "callable"), box_max=box_max,
+                   box_mean=lambda xy, half: evaluate(xy))
 
 
 def as_density(density) -> Density:
