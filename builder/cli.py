@@ -16,8 +16,8 @@ class _Parser(argparse.ArgumentParser):
 def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     p = _Parser(prog=prog, description="Offline builder of the trihex tables. Deterministic for a "
                 "seed (same seed, same bytes).")
-    sub = p.add_subparsers(dest="what", metavar="{tiling,lut,states}", parser_class=_Parser,
-                           required=True)
+    sub = p.add_subparsers(dest="what", metavar="{tiling,lut,states,repair}",
+                           parser_class=_Parser, required=True)
     t = sub.add_parser("tiling", help="the tiling table (modifiers, hextiles, rules, ranks)",
                        description="Build the tiling table: triple-edge modifiers, bi-periodic "
                        "irregular hextiles, 407 balanced trihex rules (and 11 regular ones), "
@@ -83,6 +83,18 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                          "table child state = f(parent state, slot) (~65 s on 2 cores, 139k states "
                          "for the committed tiling; 3 MB).")
     stt.add_argument("--out", default="tables/states.npz", help="default tables/states.npz")
+    rep = sub.add_parser("repair", help="raise d_min of an offset table (close-pair repulsion)",
+                         description="Minimum-distance repair: sample uniform sets with the "
+                         "runtime, push apart the table entries of every pair closer than 0.66 "
+                         "then 0.70 d_hex (mean push over each entry's occurrences; 70 rounds "
+                         "of --batch sets), and write the table in its own format (~2 min for "
+                         "the default table).")
+    rep.add_argument("--table", default="blue", help="table name or path (default blue)")
+    rep.add_argument("--out", default=None, help="default: overwrite the input table")
+    rep.add_argument("-n", type=int, default=4096, help="points per set (default 4096)")
+    rep.add_argument("--batch", type=int, default=60, help="sets per round (default 60)")
+    rep.add_argument("--seed", type=int, default=0, help="seed of the sampled sets (default 0)")
+    rep.add_argument("--quiet", action="store_true", help="no progress bar")
     for q in (lut, stt):
         q.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
     for q in (t, lut, stt):
@@ -111,6 +123,14 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
         defaults = quick if args.quick else full
         args.patches = args.patches if args.patches is not None else defaults[0]
         args.iterations = args.iterations if args.iterations is not None else defaults[1]
+    if args.what == "repair" and args.out is None:
+        from trihex.tablefile import TableError
+        from trihex.tiling import resolve_table
+        try:
+            args.out = str(resolve_table(args.table))
+        except TableError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
     if args.out is None and goal is not None and goal.kind != "blue":
         args.out = f"tables/{goal.name}.npz"
     elif args.out is None:
@@ -124,7 +144,7 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
         return 2
     ints = {k: v for k, v in vars(args).items()
             if k in ("solutions", "rank_roots", "rank_level", "patches", "iterations", "min_core",
-                     "workers", "top", "rows") and v is not None}
+                     "workers", "top", "rows", "n", "batch") and v is not None}
     bad = [k for k, v in ints.items() if v < 1]
     if getattr(args, "smooth", 0.0) < 0:
         bad.append("smooth")
@@ -132,7 +152,7 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
         what = "must be >= 0" if bad[0] == "smooth" else "must be >= 1"
         print(f"{prog}: error: --{bad[0].replace('_', '-')} {what}", file=sys.stderr)
         return 2
-    workers = args.workers or min(2, os.cpu_count() or 1)
+    workers = getattr(args, "workers", None) or min(2, os.cpu_count() or 1)
     if args.what == "tiling":
         from trihex_builder.build import build_tiling
         report = build_tiling(out, seed=args.seed, n_solutions=args.solutions, workers=workers,
@@ -142,6 +162,15 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
     elif args.what == "states":
         from trihex_builder.states import build_states
         report = build_states(out, tiling=args.tiling, workers=workers, progress=not args.quiet)
+    elif args.what == "repair":
+        from trihex.tablefile import TableError
+        from trihex_builder.repair import repair_lut
+        try:
+            report = repair_lut(args.table, out, n=args.n, batch=args.batch, seed=args.seed,
+                                progress=not args.quiet)
+        except (TableError, ValueError) as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
     else:
         from trihex.tablefile import TableError
         from trihex_builder.lut import build_lut

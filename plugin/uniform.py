@@ -51,8 +51,13 @@ def _levels(n: int, root_radius: float, c: float | None = None) -> tuple[int, fl
 
 
 def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | None = None,
-                   c: float | None = UNIFORM_C) -> np.ndarray:
-    """Exactly n points in [0,1)^2 (float64 (n, 2)) for a random rigid placement."""
+                   c: float | None = UNIFORM_C, entries: bool = False):
+    """Exactly n points in [0,1)^2 (float64 (n, 2)) for a random rigid placement.
+
+    ``entries=True`` returns (points, entry, scale): each point's offset-table entry (flat
+    index row * 37 * 36 + slot * 36 + column into ``lut.offsets``) and the complex factor
+    that maps an offset change to the point's displacement (the builder's d_min repair).
+    """
     rules = lut.tiling.irregular
     rng = np.random.default_rng(seed)
     target = float(n)
@@ -62,15 +67,15 @@ def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | Non
         root_state = None
         if lut.state_trans is not None:
             root_state = int(lut.root_state[np.searchsorted(rules.root_types, pl.root_type)])
-        pts = _select(rules, lut, pl, level, cc, n, root_state)
+        pts = _select(rules, lut, pl, level, cc, n, root_state, entries)
         if pts is not None:
-            return pts
+            return (*pts, pl.scale) if entries else pts
         target *= 1.25               # rare (tiny n): a denser placement, then truncation
     raise RuntimeError(f"could not place {n} points")
 
 
 def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
-            root_state: int | None) -> np.ndarray | None:
+            root_state: int | None, entries: bool = False):
     """The n points of smallest dither key, each parent's offsets read in the column of
     its final kept count; None when even 36 children per parent give fewer than n.
 
@@ -126,7 +131,11 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
         if len(changed) == 0:
             inside[:, s0:] = False                                         # keep slots < s0 ...
             inside[chosen, s0] = True                                      # ... and the chosen
-            return z[inside].view(np.float64).reshape(-1, 2)               # (re, im) pairs
+            pts = z[inside].view(np.float64).reshape(-1, 2)                # (re, im) pairs
+            if not entries:
+                return pts
+            p, j = np.nonzero(inside)
+            return pts, (rows[p] * _LAM + j) * COLUMNS + column[p]
         column = new_col
         z[changed], inside[changed] = place_rows(changed, column[changed])
         thr = c_star
