@@ -205,7 +205,9 @@ def make_emitter_class(mi, dr):
             if "to_world" in props:
                 inner["to_world"] = props["to_world"]
             self.inner = mi.load_dict(inner)
-            to_world = mi.ScalarTransform4f(props.get("to_world", mi.ScalarTransform4f()))
+            matrix = (np.array(props["to_world"].matrix, np.float32) if "to_world" in props
+                      else np.eye(4, dtype=np.float32))       # Properties hold float64 maps
+            to_world = mi.ScalarTransform4f(matrix)
             self.to_world = mi.Transform4f(to_world)
             self.to_local = mi.Transform4f(to_world.inverse())
             pool = light_pool(self.filename, os.path.getmtime(self.filename), self.S, requested,
@@ -254,7 +256,7 @@ def make_emitter_class(mi, dr):
             ct = 1 - 2 * st_.y
             st = dr.safe_sqrt(1 - ct * ct)
             sp, cp = dr.sincos(st_.x * (2 * dr.pi))
-            d = self.to_world @ mi.Vector3f(sp * st, ct, -cp * st)
+            d = dr.normalize(self.to_world @ mi.Vector3f(sp * st, ct, -cp * st))
             ds = dr.zeros(mi.DirectionSample3f)
             ds.p = it.p + d * FAR
             ds.n = -d
@@ -275,7 +277,7 @@ def make_emitter_class(mi, dr):
             return ds, mi.Color3f(weight)
 
         def pdf_direction(self, it, ds, active=True):
-            v = self.to_local @ ds.d
+            v = dr.normalize(self.to_local @ ds.d)
             u = dr.atan2(v.x, -v.z) * (0.5 / dr.pi)
             u = dr.select(u < 0, u + 1, u)
             return self._pdf_solid(u, dr.clip(v.y, -1, 1), mi.Bool(active))

@@ -226,3 +226,24 @@ def test10_chi2_of_the_pool(mi, tmp_path):
     path = write_map(tmp_path / "b.exr", np.repeat(blob()[..., None], 3, axis=-1) + 0.02)
     res = chi2_pool(path, sample_count=16, sets=1024, res=16, ires=32)
     assert res["passed"] and res["points"] > 0.9 * res["slots"]
+
+
+def test11_scale_and_to_world_follow_envmap(mi, tmp_path):
+    """scale multiplies the weights; under to_world the pdf, the radiance and envmap agree."""
+    import drjit as dr
+    path = write_map(tmp_path / "b.exr", np.repeat(blob()[..., None], 3, axis=-1) + 0.05)
+    rot = mi.ScalarTransform4f().rotate([0.6, 0, 0.8], 40)
+    base = {"type": "trihex_envmap", "filename": str(path), "sample_count": 16, "sets": 64}
+    plain = mi.load_dict(base)
+    em = mi.load_dict({**base, "scale": 2.0, "to_world": rot})
+    ref = mi.load_dict({"type": "envmap", "filename": str(path), "scale": 2.0, "to_world": rot})
+    ds0, w0, _ = pool_estimates(mi, plain)
+    ds, w, it = pool_estimates(mi, em)
+    assert np.allclose(w, 2 * w0, rtol=1e-4)
+    assert np.allclose(np.array(ds.d), np.array(mi.Transform4f(rot) @ ds0.d), atol=1e-5)
+    filled = np.array(ds.pdf) > 0
+    assert np.allclose(np.array(em.pdf_direction(it, ds))[filled], np.array(ds.pdf)[filled],
+                       rtol=2e-3)
+    si = dr.zeros(mi.SurfaceInteraction3f, dr.width(ds.d))
+    si.wi = -ds.d
+    assert np.allclose(np.array(em.eval(si)), np.array(ref.eval(si)))
