@@ -1,10 +1,11 @@
 """Adaptive sampling of a density on [0,1)^2 (paper Sec. 4.3), expected total count n.
 
 Level by level from the root: rho_i is the density averaged over child i's footprint (a
-box of the child's area at its centroid; images answer from a mean pyramid), and an upper
-bound of the density over the tile decides refinement (images: the max pyramid over a box
-holding the tile's limit region and its children's boxes, one query per tile; callables:
-the largest child value). With A_T its area, T becomes a final parent once that bound
+box of the child's area at its centroid: images answer from a mean pyramid, callables
+with their value at the centroid), and an upper
+bound of the density over the tile decides refinement (the max pyramid over a box holding
+the tile's limit region and its children's boxes, one query per tile; for callables the
+pyramid of their tabulation, see ``Density``). With A_T its area, T becomes a final parent once that bound
 times A_T is <= 36 (fewer than 36 of its 37 children would be kept at the densest child),
 or at the depth guard. Only children with slot < bound * A_T can be kept, so only those
 are evaluated. Child i of a final parent is kept when its dither key
@@ -45,15 +46,6 @@ def _inside(u: np.ndarray, density: Density) -> np.ndarray:
     return pts if density.positive else pts[density.evaluate(pts) > 0]
 
 
-def _emit(f, kz_f, rho, slot, pslot, states, lut: Lut, pl, level: int) -> np.ndarray:
-    """Unit positions of the kept children of final tiles ``f`` (dither-key rule)."""
-    frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
-    keep = np.arange(_LAM)[None, :] + frac[:, None] < np.minimum(rho, COLUMNS)
-    column = np.clip(keep.sum(axis=1) - 1, 0, COLUMNS - 1)
-    ti, si = np.nonzero(keep)
-    return pl.to_unit(kz_f[ti, si] + lut.lookup(states[f[ti]], si, column[ti]), level + 1)
-
-
 def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                     max_level: int = MAX_LEVEL) -> np.ndarray:
     """Points in [0,1)^2 with density proportional to ``density`` and expected count n."""
@@ -75,46 +67,30 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
             break
         area = area0 / _LAM ** level
         half = 0.5 * np.sqrt(area / _LAM)                                   # child footprint
-        if density.box_max is not None:
-            # images: one max-pyramid bound per tile (its limit region plus a child box)
-            # decides refinement; children are only looked at in final tiles, in chunks
-            pu = pl.to_unit(hx.to_complex(anchors) + rules.centroid[types], level)
-            bound = density.box_max(_unit_xy(pu), TILE_REACH * s0 / 37.0 ** (level / 2) + half)
-            cmax = (rho_scale * area) * bound
-            final = (cmax <= COLUMNS) | (level == max_level)
-            f_all = np.nonzero(final & (cmax > 0))[0]
-            for c in range(0, len(f_all), CHUNK):
-                f = f_all[c:c + CHUNK]
-                # child i can be kept only if i < rho_i <= cmax: look at those children only
-                need = np.minimum(np.ceil(cmax[f]), _LAM).astype(np.int64)
-                ti = np.repeat(np.arange(len(f)), need)
-                si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
-                kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
-                      + rules.child_position[types[f][ti], si])
-                rho = (rho_scale * area) * density.box_mean(_unit_xy(pl.to_unit(kz, level + 1)),
-                                                            half)
-                frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
-                keep = si + frac[ti] < np.minimum(rho, COLUMNS)
-                column = np.clip(np.bincount(ti[keep], minlength=len(f)) - 1, 0, COLUMNS - 1)
-                tk, sk = ti[keep], si[keep]
-                out.append(_inside(pl.to_unit(kz[keep] + lut.lookup(states[f[tk]], sk,
-                                                                     column[tk]), level + 1),
-                                   density))
-        else:
-            # callables: the children's values are both the refinement test and the means
-            final = np.empty(len(types), bool)
-            for c in range(0, len(types), CHUNK):
-                sl = slice(c, c + CHUNK)
-                kz = ((hx.ALPHA_C * hx.to_complex(anchors[sl]))[:, None]
-                      + rules.child_position[types[sl]])
-                mean, upper = density.box_stats(
-                    _unit_xy(pl.to_unit(kz, level + 1)).reshape(-1, 2), half)
-                cmax = (rho_scale * area) * upper.reshape(-1, _LAM).max(axis=1)
-                final[sl] = (cmax <= COLUMNS) | (level == max_level)
-                f = np.nonzero(final[sl] & (cmax > 0))[0]
-                out.append(_inside(_emit(f + c, kz[f], (rho_scale * area)
-                                         * mean.reshape(-1, _LAM)[f], slot, pslot, states,
-                                         lut, pl, level), density))
+        # one max-pyramid bound per tile (its limit region plus a child box) decides
+        # refinement; children are only looked at in final tiles, in chunks
+        pu = pl.to_unit(hx.to_complex(anchors) + rules.centroid[types], level)
+        bound = density.box_max(_unit_xy(pu), TILE_REACH * s0 / 37.0 ** (level / 2) + half)
+        cmax = (rho_scale * area) * bound
+        final = (cmax <= COLUMNS) | (level == max_level)
+        f_all = np.nonzero(final & (cmax > 0))[0]
+        for c in range(0, len(f_all), CHUNK):
+            f = f_all[c:c + CHUNK]
+            # child i can be kept only if i < rho_i <= cmax: look at those children only
+            need = np.minimum(np.ceil(cmax[f]), _LAM).astype(np.int64)
+            ti = np.repeat(np.arange(len(f)), need)
+            si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
+            kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
+                  + rules.child_position[types[f][ti], si])
+            rho = (rho_scale * area) * density.box_mean(_unit_xy(pl.to_unit(kz, level + 1)),
+                                                        half)
+            frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
+            keep = si + frac[ti] < np.minimum(rho, COLUMNS)
+            column = np.clip(np.bincount(ti[keep], minlength=len(f)) - 1, 0, COLUMNS - 1)
+            tk, sk = ti[keep], si[keep]
+            out.append(_inside(pl.to_unit(kz[keep] + lut.lookup(states[f[tk]], sk,
+                                                                 column[tk]), level + 1),
+                               density))
         go = np.nonzero(~final)[0]
         if len(go) == 0:
             break

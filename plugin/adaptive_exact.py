@@ -9,12 +9,13 @@ here every decision is a function of the candidate's own final position:
 * candidates are the children of every tile of every level near the window; child i of a
   tile at level l sits at centroid + D[state, i, column i] (a fixed, structural offset), and
   rho_l(x) = n / mean * A_l * density(x) is its parent's expected kept count at that point;
-* it is kept iff rho_l(x) is in the band (36/37, 36] (at the top level [0, 36], at the depth
-  guard (36/37, inf) capped at 36) and its key i + (slot + (parentslot + u) / 37) / 37,
-  u ~ U[0, 1), is below rho_l(x). Each x has exactly one level in the band, and under a
-  uniformly random placement (root placed ``EXTRA_LEVELS`` above the coarsest sampling
-  level, uniform translation and rotation) the key of the candidates at x is uniform on
-  [0, 37), independent of x. Hence intensity(x) = rho_l(x) / A_l = n * density(x) / mean,
+* it is kept iff rho_l(x) is in the band (36/37, 36] (at the coarsest sampling level
+  ``EXTRA_LEVELS`` [0, 36]; at the depth guard (36/37, inf) capped at 36) and its key i + (slot + (parentslot + u) / 37) / 37, u ~ U[0, 1), is below
+  rho_l(x). Each x has exactly one level in the band, and under a uniformly random placement
+  (root placed ``EXTRA_LEVELS`` above the coarsest sampling level, which only subdivides:
+  uniform translation and rotation, and every sampling-level tile has a parent and a
+  grandparent, so slot and parentslot are uniform) the key of the candidates at x is uniform
+  on [0, 37), independent of x. Hence intensity(x) = rho_l(x) / A_l = n * density(x) / mean,
   except where the depth guard caps it (``intensity``).
 
 Only image densities (max pyramids) are supported: the refinement bound must be a true
@@ -66,7 +67,7 @@ class ExactSampler:
 
     def _phase(self, base: float) -> float:
         """Scale exponent phi in [0, 1) (area / 37^phi) maximising the density-weighted
-        fullness rho / 36 of the band level, over the image's texels."""
+        fullness rho / 36 of the band level, over a 256^2 grid of the density."""
         img = self.density.evaluate(self._texel_grid())
         w = img / img.sum()
         a0 = 3 * hx.CELL_AREA * base ** 2
@@ -112,8 +113,9 @@ class ExactSampler:
 
         ``fixed=False``: keep score key / rho < 1, E[count] = n and the intensity is exact.
         ``fixed=True``: keep each set's round(n) smallest scores (a global threshold t ~ 1,
-        capped at T_MAX): count = round(n) exactly, the intensity is exact up to the
-        O(1/n) dependence between t and any one candidate.
+        capped at T_MAX): count = round(n) unless fewer candidates score below T_MAX (small
+        n); the intensity is exact only up to the O(1/n) dependence between t and any one
+        candidate.
         """
         rng = np.random.default_rng(seed)
         parts = [self._sets(min(BATCH, sets - b), rng, fixed) for b in range(0, sets, BATCH)]
@@ -153,12 +155,13 @@ class ExactSampler:
                 break
             area = self._area(level)
             last = level == self.last_level
-            low = 0.0 if level == 0 else COLUMNS / _LAM          # the band's lower end
+            low = 0.0 if level == EXTRA_LEVELS else COLUMNS / _LAM   # the band's lower end
             half = 0.5 * np.sqrt(area / _LAM)
             reach = TILE_REACH * s0 / 37.0 ** ((level - EXTRA_LEVELS) / 2)
             pu = to_unit(hx.to_complex(anchors) + rules.centroid[types], owner, level)
             cmax = (scale * area) * density.box_max(_unit_xy(pu), reach + half)
-            emit = np.nonzero(cmax > low)[0]
+            # the root levels only subdivide: their keys would lack the uniform slot digits
+            emit = np.nonzero(cmax > low)[0] if level >= EXTRA_LEVELS else np.zeros(0, np.int64)
             for c in range(0, len(emit), CHUNK):
                 f = emit[c:c + CHUNK]
                 need = np.minimum(np.ceil(cmax[f] * t_max), COLUMNS).astype(np.int64)
@@ -180,7 +183,10 @@ class ExactSampler:
                 xys.append(xy[keep])
                 scores.append(score[keep])
                 owners.append(owner[f][ti][keep])
-            go = np.nonzero(cmax > COLUMNS)[0] if not last else np.zeros(0, np.int64)
+            if last:
+                go = np.zeros(0, np.int64)
+            else:
+                go = np.nonzero(cmax > (COLUMNS if level >= EXTRA_LEVELS else 0.0))[0]
             if len(go) == 0:
                 break
             kids, ktypes = rules.subdivide(anchors[go], types[go])

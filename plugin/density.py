@@ -71,29 +71,26 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     return img
 
 
-BoxQuery = Callable[[np.ndarray, float], tuple[np.ndarray, np.ndarray]]
+BoxQuery = Callable[[np.ndarray, float], np.ndarray]
 
 
 @dataclass(frozen=True)
 class Density:
-    """A density on [0,1)^2: point evaluation, box statistics, and its mean.
+    """A density on [0,1)^2: point evaluation, box queries, and its mean.
 
-    ``box_stats(xy, h)`` returns (mean, upper bound) of the density over the squares of
-    half-size h centred at xy. An image answers from a mean pyramid (the level whose pixel
-    matches the box; unbiased over random placements) and a max pyramid (the 2x2 cells
-    covering the box: a true upper bound); a callable falls back to its value at the centre.
-    ``box_max(xy, h)`` and ``box_mean(xy, h)`` are the two halves, so a whole tile can be
-    bounded before its children are looked at: for images a true bound and the pyramid mean
-    (``exact_bound``), for callables the max pyramid of their midpoint tabulation (one grid
-    cell wider, x CALLABLE_MARGIN: a bound for densities smooth at the grid's scale) and the
-    callable's value at the centre.
+    ``box_max(xy, h)`` bounds and ``box_mean(xy, h)`` averages the density over the squares
+    of half-size h centred at xy, so a whole tile can be bounded before its children are
+    looked at. An image answers from a max pyramid (the 2x2 cells covering the box: a true
+    upper bound, ``exact_bound``) and a mean pyramid (the level whose pixel matches the box;
+    unbiased over random placements); a callable from the max pyramid of its midpoint
+    tabulation (one grid cell wider, x CALLABLE_MARGIN: a bound for densities smooth at the
+    grid's scale) and from its value at the centre.
     """
     evaluate: Callable[[np.ndarray], np.ndarray]
-    box_stats: BoxQuery
     mean: float
     name: str
-    box_max: Callable[[np.ndarray, float], np.ndarray] | None = None
-    box_mean: Callable[[np.ndarray, float], np.ndarray] | None = None
+    box_max: BoxQuery
+    box_mean: BoxQuery
     positive: bool = False                 # > 0 everywhere (no zero-density region to drop)
     exact_bound: bool = False              # box_max is a true upper bound (images)
 
@@ -148,11 +145,8 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
         y1 = np.clip(((xy[:, 1] + half) * h).astype(np.int64) >> m, 0, mxa.shape[0] - 1)
         return np.maximum(np.maximum(mxa[y0, x0], mxa[y0, x1]), np.maximum(mxa[y1, x0], mxa[y1, x1]))
 
-    def box_stats(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
-        return box_mean(xy, half), box_max(xy, half)
-    return Density(evaluate=evaluate, box_stats=box_stats, mean=float(img.mean()), name=name,
-                   box_max=box_max, box_mean=box_mean, positive=bool(img.min() > 0),
-                   exact_bound=True)
+    return Density(evaluate=evaluate, mean=float(img.mean()), name=name, box_max=box_max,
+                   box_mean=box_mean, positive=bool(img.min() > 0), exact_bound=True)
 
 
 def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> Density:
@@ -170,15 +164,11 @@ def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> D
             raise DensityError("density callable returned negative or non-finite values")
         return v
 
-    def at_centre(xy: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
-        v = evaluate(xy)
-        return v, v
-
     table = from_image(values.reshape(grid, grid), name="callable tabulation")
 
     def box_max(xy: np.ndarray, half: float) -> np.ndarray:
         return CALLABLE_MARGIN * table.box_max(xy, half + 1.0 / grid)
-    return Density(evaluate=evaluate, box_stats=at_centre, mean=float(values.mean()),
+    return Density(evaluate=evaluate, mean=float(values.mean()),
                    name=getattr(fn, "__name__", "callable"), box_max=box_max,
                    box_mean=lambda xy, half: evaluate(xy))
 

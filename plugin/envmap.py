@@ -14,14 +14,17 @@ Design:
   (``adaptive_exact``) with expected count S = ``sample_count``, its points in random order.
   ``count='exact'`` (default): intensity exactly S D / mean, random count; a set with n > S
   keeps the first S and scales their weights by n / S (a uniformly random S-subset,
-  unbiased), one with n < S leaves S - n slots empty. ``count='fixed'``: exactly S points
-  per set (the S smallest scores), lower variance, intensity exact only up to O(1/S)
-  (measured: chi^2 rejects it at S <= 4, passes at S = 64).
+  unbiased), one with n < S leaves S - n slots empty. ``count='fixed'``: S points per set
+  (the S smallest scores; fewer only if too few candidates score below T_MAX), lower
+  variance, intensity exact only up to O(1/S) (chi^2 rejects it at S <= 4, passes at 64).
 * The 2D sample addresses the pool: set q = floor(y Q), slot j = floor(x S). The trihex
-  sampler with ``emitter_slots`` (the 2D dimension indices of the emitter samples) hands
+  sampler with ``emitter_slots`` (the sample dimensions of the emitter samples, counting
+  every next_1d / next_2d call of a sample from 0) hands
   every pixel one random set and each of its S = spp x K emitter calls a distinct slot, so
   a pixel sees the whole set. Any other sampler gives random (set, slot) pairs: still
-  unbiased, without the set's structure.
+  unbiased, without the set's structure. The trihex sampler's codes are unbiased only when
+  they visit every slot equally: S must equal spp x K and the listed dimensions must be the
+  emitter's (``direct`` with a pinhole camera in RGB: "1"; ``render.load_scene`` sets both).
 * A filled slot returns its direction with ``ds.pdf`` = D / mean / 4 pi and weight L (x n/S
   on overflow) / ds.pdf; an empty slot returns pdf 0 and weight 0. With S calls per pixel
   the integrator's mean is the Campbell estimator sum_i L(x_i) f(x_i) / intensity(x_i):
@@ -53,7 +56,7 @@ def _error(message: str) -> RuntimeError:
 @dataclass(frozen=True)
 class LightPool:
     """Light-sample sets in the map's (u, v) square, flattened."""
-    points: np.ndarray      # (T, 2) float32 (u, v) of every kept point, set after set
+    points: np.ndarray      # (T, 2) float32 equal-area (s, t) of every kept point, by set
     start: np.ndarray       # (Q,) uint32 first point of each set
     used: np.ndarray        # (Q,) uint32 points of each set that have a slot (<= S)
     weight: np.ndarray      # (Q,) float32 n / S for sets with n > S, else 1
@@ -120,8 +123,11 @@ def equal_area_density(lum: np.ndarray, rows: int | None = None):
     grid = np.stack(np.meshgrid(gs, g), -1).reshape(-1, 2)
     mean = float(bilinear(lum, latlong(grid)).mean())
     base = from_image(bound, name="envmap density bound")
-    return dataclasses.replace(base, evaluate=lambda st: bilinear(lum, latlong(st)), mean=mean,
-                               name="envmap density", positive=False)
+
+    def evaluate(st: np.ndarray) -> np.ndarray:
+        return bilinear(lum, latlong(st))
+    return dataclasses.replace(base, evaluate=evaluate, mean=mean, name="envmap density",
+                               positive=False, box_mean=lambda st, half: evaluate(st))
 
 
 def pool_sets(requested: int, sample_count: int) -> int:
@@ -134,9 +140,10 @@ def pool_sets(requested: int, sample_count: int) -> int:
 
 @lru_cache(maxsize=32)
 def light_pool(path: str, mtime: float, sample_count: int, sets: int, seed: int,
-               table: str, count: str = "exact") -> LightPool:
-    """The pool for one map file (``mtime`` keys the cache), S, Q, seed, offset table and
-    count rule ('exact': exact intensity, random count; 'fixed': S points per set)."""
+               table: str, count: str = "exact", table_mtime: float = 0.0) -> LightPool:
+    """The pool for one map file (``mtime`` keys the cache), S, Q, seed, offset table (its
+    ``table_mtime`` keys the cache too) and count rule ('exact': exact intensity, random
+    count; 'fixed': S points per set)."""
     import mitsuba as mi
     from trihex.adaptive_exact import ExactSampler
     from trihex.lut import load_lut
@@ -210,8 +217,11 @@ def make_emitter_class(mi, dr):
             to_world = mi.ScalarTransform4f(matrix)
             self.to_world = mi.Transform4f(to_world)
             self.to_local = mi.Transform4f(to_world.inverse())
+            from trihex.tiling import resolve_table
+            table_path = resolve_table(self.table)
             pool = light_pool(self.filename, os.path.getmtime(self.filename), self.S, requested,
-                              seed, self.table, self.count)
+                              seed, self.table, self.count,
+                              os.path.getmtime(table_path) if table_path.is_file() else 0.0)
             self.stats = {"sets": len(pool.used), "mean_count": float(pool.counts.mean()),
                           "overflow_sets": int((pool.counts > self.S).sum())}
             self.Q = len(pool.used)

@@ -15,8 +15,9 @@ Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
   uniform toroidal shift makes every individual sample exactly uniform (unbiased
   estimators) whatever the set.
 * ``next_1d`` is a stratified 1D set in the same spirit: (permuted stratum + jitter) / spp.
-* ``emitter_slots`` (e.g. "1": the 2D dimensions, counted per sample from 0, that feed
-  ``trihex_envmap``): there ``next_2d`` returns a slot code instead of a point, x = (k spp
+* ``emitter_slots`` (e.g. "1": the sample dimensions that feed ``trihex_envmap``, counting
+  every next_1d and next_2d call of a sample from 0; ``direct`` with a pinhole camera in RGB:
+  0 = film position, 1 = emitter): there ``next_2d`` returns a slot code, x = (k spp
   + permuted sample index + 1/2) / (K spp) for the k-th of K listed dimensions and y one
   uniform value per pixel and pass, so the emitter gives the pixel's K spp calls distinct
   slots of one light-sample set (see ``trihex.envmap``).

@@ -3,7 +3,7 @@
 Method (a), sampler ``trihex``: Mitsuba's ``envmap`` emitter warps the sampler's 2D emitter
 sample (Hierarchical2D); trihex feeds it a full per-pixel trihex set in that dimension.
 Method (b), ``trihex_envmap``: the ``trihex_envmap`` emitter places the light samples with
-the exact-intensity adaptive trihex sampler in the map's (u, v) square (``trihex.envmap``);
+the exact-intensity adaptive trihex sampler on the map's equal-area square (``trihex.envmap``);
 its scenes are reloaded per spp (the emitter's sample_count) and the light-pool build time
 is reported apart from the render time.
 Every map is rendered on a diffuse and a glossy object, with emitter samples only and

@@ -144,7 +144,7 @@ def bias_check(out: Path, scene_name: str, res: int, renders: int = 16, spp: int
     """
     ref = reference(out, scene_name, res, progress=False, params=params)
     fresh = sampler.partition(":")[0] == rd.ADAPTIVE_LIGHT
-    scene = rd.load_scene(scene_name, sampler, spp, res, **(params or {}))
+    scene = None if fresh else rd.load_scene(scene_name, sampler, spp, res, **(params or {}))
     imgs = []
     for k in tqdm(range(renders), desc=f"bias {scene_name}", disable=not progress, leave=False):
         if fresh:

@@ -49,6 +49,18 @@ def test01_intensity_is_the_density(lut, fixed):
     assert (pts[:, 1] < 26 / 32).all()
 
 
+def test01b_intensity_at_tiny_counts(lut):
+    """n = 4 with a left half at 1e-6 of the right (0.08 points expected there over 20,000
+    placements): so dim that a root level above the sampling levels would hold it in its
+    band, where the keys lack uniform slot digits (that kept hundreds)."""
+    img = np.ones((32, 64))
+    img[:, :32] = 1e-6
+    plan = ExactSampler(4.0, from_image(img), lut)
+    pts, _ = plan.sample_sets(20000, seed=9)
+    assert np.count_nonzero(pts[:, 0] < 0.5) <= 3
+    assert abs(len(pts) / 20000 - 4.0) < 0.05
+
+
 def test02_exact_needs_an_image_and_a_positive_count(lut):
     with pytest.raises(DensityError, match="image density"):
         ExactSampler(10.0, from_callable(lambda p: p[:, 0] + 0.1, grid=16), lut)
