@@ -189,6 +189,9 @@ def make_emitter_class(mi, dr):
 
         def __init__(self, props: "mi.Properties"):
             super().__init__(props)
+            if not dr.is_jit_v(mi.Float):
+                raise _error(f"needs a JIT variant such as llvm_ad_rgb (the active variant is "
+                             f"{mi.variant()}; the pool lives in JIT arrays)")
             check_properties(props, _PROPS, _error)
             if "filename" not in props:
                 raise _error("property 'filename' (the environment map) is required")
@@ -323,7 +326,7 @@ def make_emitter_class(mi, dr):
     return TrihexEnvmap
 
 
-def register() -> None:
-    """Register ``trihex_envmap`` with Mitsuba for the active variant."""
+def register(variant: str | None = None) -> None:
+    """Register ``trihex_envmap`` with Mitsuba for ``variant`` (default: the active one)."""
     from trihex.registry import register_plugin
-    register_plugin("emitter", PLUGIN, make_emitter_class)
+    register_plugin("emitter", PLUGIN, make_emitter_class, variant)

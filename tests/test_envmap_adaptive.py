@@ -259,3 +259,15 @@ def test11_scale_and_to_world_follow_envmap(mi, tmp_path):
     si = dr.zeros(mi.SurfaceInteraction3f, dr.width(ds.d))
     si.wi = -ds.d
     assert np.allclose(np.array(em.eval(si)), np.array(ref.eval(si)))
+
+
+def test12_scalar_variant_is_refused_with_one_line():
+    """In a fresh process: scalar_rgb gives a clear error, not a traceback from numpy."""
+    import subprocess
+    import sys
+    code = ("import mitsuba as mi; mi.set_variant('scalar_rgb'); import trihex\n"
+            "try:\n mi.load_dict({'type': 'trihex_envmap', 'filename': 'x.exr'})\n"
+            "except RuntimeError as e:\n print(str(e).splitlines()[-1])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120).stdout
+    assert "needs a JIT variant" in out
