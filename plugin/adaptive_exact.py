@@ -101,11 +101,6 @@ class ExactSampler:
         rho = (self.n / self.density.mean) * self.density.evaluate(xy)
         return np.minimum(rho, self.intensity_cap)
 
-    def sample(self, seed: int | np.random.Generator | None = 0, fixed: bool = False
-               ) -> np.ndarray:
-        """One random placement: (M, 2) float64 points in [0,1)^2 (see ``sample_sets``)."""
-        return self.sample_sets(1, seed, fixed)[0]
-
     def sample_sets(self, sets: int, seed: int | np.random.Generator | None = 0,
                     fixed: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """``sets`` independent placements at once: (points (M, 2), set index (M,)),

@@ -40,7 +40,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from trihex.registry import check_properties
+from trihex.registry import check_properties, power_of_two_sets
 
 PLUGIN = "trihex_envmap"
 FAR = 1.0e5                         # distance of the light points (no scene bounding sphere)
@@ -116,7 +116,7 @@ def equal_area_density(lum: np.ndarray, rows: int | None = None):
     lo = np.floor(edges[:-1]).astype(np.int64)
     hi = np.minimum(np.floor(edges[1:]).astype(np.int64) + 1, h - 1)
     cols = np.maximum(lum, np.maximum(np.roll(lum, 1, axis=1), np.roll(lum, -1, axis=1)))
-    # running max over texel rows lo..hi of every cell row (reduceat over sorted starts)
+    # max over texel rows lo..hi for every cell row (one pass per row, at build time)
     bound = np.stack([cols[a:b + 1].max(axis=0) for a, b in zip(lo, hi)])
     g = (np.arange(4 * rows) + 0.5) / (4 * rows)
     gs = (np.arange(2 * w) + 0.5) / (2 * w)
@@ -128,14 +128,6 @@ def equal_area_density(lum: np.ndarray, rows: int | None = None):
         return bilinear(lum, latlong(st))
     return dataclasses.replace(base, evaluate=evaluate, mean=mean, name="envmap density",
                                positive=False, box_mean=lambda st, half: evaluate(st))
-
-
-def pool_sets(requested: int, sample_count: int) -> int:
-    """Largest power of two <= requested within the pool's memory cap."""
-    n = 1 << max(0, int(requested).bit_length() - 1)
-    while n > 1 and n * sample_count > _MAX_POOL_POINTS:
-        n //= 2
-    return n
 
 
 @lru_cache(maxsize=32)
@@ -154,7 +146,7 @@ def light_pool(path: str, mtime: float, sample_count: int, sets: int, seed: int,
         raise _error(f"environment map {path} has {what} texels; radiance must be finite "
                      "(fix or clamp the map)")
     dens = map_luminance(rgb)
-    q = pool_sets(sets, sample_count)
+    q = power_of_two_sets(sets, sample_count, _MAX_POOL_POINTS)
     if not (dens > 0).any():
         return LightPool(np.zeros((0, 2), np.float32), np.zeros(q, np.uint32),
                          np.zeros(q, np.uint32), np.ones(q, np.float32),

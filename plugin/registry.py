@@ -6,6 +6,15 @@ from typing import Callable
 _registered: set[tuple[str, str]] = set()
 
 
+def power_of_two_sets(requested: int, per_set: int, cap: int) -> int:
+    """Largest power of two <= requested that keeps sets * per_set within ``cap`` points
+    (the sampler's bank and the emitter's light pool)."""
+    n = 1 << max(0, int(requested).bit_length() - 1)
+    while n > 1 and n * per_set > cap:
+        n //= 2
+    return n
+
+
 def check_properties(props, valid: tuple[str, ...], error: Callable[[str], Exception]) -> None:
     """Raise ``error`` naming the first property not in ``valid``."""
     for name in props.keys():

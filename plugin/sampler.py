@@ -34,7 +34,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from trihex.registry import check_properties
+from trihex.registry import check_properties, power_of_two_sets
 
 PLUGIN = "trihex"
 PROJECTIONS = ("stratified", "trihex")
@@ -108,14 +108,6 @@ def candidates(spp: int) -> int:
     return 1 if spp < 2 else 8 if spp <= 256 else 2 if spp <= 1024 else 1
 
 
-def _bank_sets(requested: int, spp: int) -> int:
-    """Largest power of two <= requested that keeps sets * spp within the memory cap."""
-    n = 1 << max(0, int(requested).bit_length() - 1)
-    while n > 1 and n * spp > _MAX_BANK_POINTS:
-        n //= 2
-    return n
-
-
 def _error(message: str) -> RuntimeError:
     return RuntimeError(f"[{PLUGIN} sampler] {message}")
 
@@ -183,7 +175,7 @@ def make_sampler_class(mi, dr):
             key = (self.table, spp, self.requested_sets, self.base_seed, self.projections)
             if key == self._bank_key:
                 return
-            self.n_sets = _bank_sets(self.requested_sets, spp)
+            self.n_sets = power_of_two_sets(self.requested_sets, spp, _MAX_BANK_POINTS)
             arr = point_bank(self.table, spp, self.n_sets, self.base_seed, self.projections)
             self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
             self._bank_key = key
