@@ -36,7 +36,8 @@ from trihex_builder.states import closure
 
 PARENT_SPACING = float(np.sqrt(3 * hx.LAMBDA * hx.CELL_AREA))   # child units
 GRID = 64.0                     # spacing of the patch layout (child units) >> patch size
-BATCH_POINTS = 1_500_000        # points per Delaunay batch
+BATCH_POINTS = 4_000            # points per Delaunay batch (Qhull is ~4x faster per point
+                                # on many small batches than on one large one)
 MOVE_LIMIT = 0.75               # largest accepted move, in point spacings of the column
 _TRI = np.array([r * (r + 1) // 2 for r in range(COLUMNS + 1)])
 PACKED = int(_TRI[-1])          # 666 entries (slot <= r) per row
@@ -79,6 +80,20 @@ def _geometry(rules, state) -> tuple[np.ndarray, np.ndarray, bool]:
     return anchors, types, complete
 
 
+def set_column_inputs(rules, base_offsets: np.ndarray, geometry: list, iterations: int,
+                      retriangulate: int) -> None:
+    """Fill the fork-shared inputs of ``_relax_column``: ``geometry`` lists the (anchors,
+    types) of each optimized state's patch (its tile first, then its ring)."""
+    _G.clear()
+    _G.update(
+        child_position=rules.child_position, base=base_offsets[:rules.n_types],
+        parent_z=np.concatenate([hx.to_complex(hx.mul_alpha(a)) for a, _ in geometry]),
+        parent_type=np.concatenate([t for _, t in geometry]),
+        parent_state=np.repeat(np.arange(len(geometry)), [len(t) for _, t in geometry]),
+        n_states=len(geometry), iterations=iterations, retriangulate=retriangulate)
+    _G["parent_center"] = np.r_[True, _G["parent_state"][1:] != _G["parent_state"][:-1]]
+
+
 def _relax_column(r: int) -> tuple[int, np.ndarray, float]:
     """Relaxed displacements (S, r+1) of every optimized state's kept children."""
     g = _G
@@ -105,10 +120,11 @@ def _relax_column(r: int) -> tuple[int, np.ndarray, float]:
     n_guard = int(np.ceil(2 * np.pi * (r_own.max() + sp) / sp))
     ring = np.exp(2j * np.pi * np.arange(n_guard) / n_guard)
     moved = []
-    for s_lo, s_hi in zip(edges[:-1], edges[1:]):
-        psel = (owner >= s_lo) & (owner < s_hi)
-        zz = (dz[psel] + grid[owner[psel]][:, None])[keep[psel]]
-        free = np.broadcast_to(center[psel][:, None], keep[psel].shape)[keep[psel]]
+    p_edges = np.searchsorted(owner, edges)                               # owner is sorted
+    for s_lo, s_hi, p_lo, p_hi in zip(edges[:-1], edges[1:], p_edges[:-1], p_edges[1:]):
+        ps = slice(p_lo, p_hi)
+        zz = (dz[ps] + grid[owner[ps]][:, None])[keep[ps]]
+        free = np.broadcast_to(center[ps][:, None], keep[ps].shape)[keep[ps]]
         guard = (grid[s_lo:s_hi, None] + (r_own[s_lo:s_hi, None] + sp) * ring[None]).ravel()
         near = cKDTree(np.stack([zz.real, zz.imag], -1)).query(
             np.stack([guard.real, guard.imag], -1), distance_upper_bound=0.8 * sp)[0]
@@ -154,14 +170,8 @@ def build_state_lut(out: str | Path, tiling: str | Path | None = None, base: str
         if ok:
             geo[int(s)] = (a, t)
     chosen = np.array(list(geo), dtype=np.int64)
-    _G.clear()
-    _G.update(
-        child_position=rules.child_position, base=base_lut.offsets[:rules.n_types],
-        parent_z=np.concatenate([hx.to_complex(hx.mul_alpha(geo[s][0])) for s in chosen]),
-        parent_type=np.concatenate([geo[s][1] for s in chosen]),
-        parent_state=np.repeat(np.arange(len(chosen)), [len(geo[s][1]) for s in chosen]),
-        n_states=len(chosen), iterations=iterations, retriangulate=retriangulate)
-    _G["parent_center"] = np.r_[True, _G["parent_state"][1:] != _G["parent_state"][:-1]]
+    set_column_inputs(rules, base_lut.offsets, [geo[s] for s in chosen], iterations,
+                      retriangulate)
     delta = np.zeros((len(chosen), hx.LAMBDA, COLUMNS), np.complex128)
     fingerprint = hashlib.sha256(repr((til.meta["checksum"], base_lut.meta.get("checksum"), top,
                                        iterations, retriangulate, __version__)).encode()

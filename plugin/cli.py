@@ -20,6 +20,9 @@ from trihex.tablefile import TableError, publish
 from trihex.tiling import TILINGS
 
 
+SPP_DEFAULT = "1,4,16,64,256"
+
+
 class CLIError(Exception):
     """A user-facing error: printed as one line, exit code 2."""
 
@@ -267,7 +270,36 @@ def cmd_study_targets(args) -> None:
           f"wrote {out / 'targets.png'} and .csv")
 
 
+def cmd_study_lightsets(args) -> None:
+    from trihex import render as rd
+    from trihex.study_envmap import MAPS
+    from trihex.study_lightsets import lightset_study
+    maps = ([m.strip() for m in args.maps.split(",") if m.strip()] if args.maps
+            else ["constant", *MAPS])
+    spps = _spp_list(args.spp if args.spp != SPP_DEFAULT else "4,16,64,256")
+    out = _output_dir(args.out)
+    try:
+        rows = lightset_study(out, maps=maps, spps=spps, sets=args.sets, progress=not args.quiet)
+    except rd.RenderError as exc:
+        raise CLIError(str(exc)) from None
+    best = {}
+    for r in rows:
+        if r["method"] in ("independent", "stratified", "multijitter", "ldsampler"):
+            k = (r["map"], r["S"])
+            best[k] = min(best.get(k, np.inf), r["rel_mse"])
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    print(f"{'map':<10} {'S':>4} " + " ".join(f"{m[:20]:>20}" for m in methods))
+    for (m, s) in dict.fromkeys((r["map"], r["S"]) for r in rows):
+        vals = {r["method"]: r["rel_mse"] for r in rows if r["map"] == m and r["S"] == s}
+        print(f"{m:<10} {s:>4} " + " ".join(f"{vals[k]:>11.3e} ({vals[k] / best[(m, s)]:5.2f})"
+                                           for k in methods))
+    print("relative MSE of unoccluded diffuse irradiance (ratio to the best built-in); wrote "
+          f"{out / 'lightsets.csv'}, {out / 'lightsets.png'}")
+
+
 def cmd_study(args) -> None:
+    if args.what == "lightsets":
+        return cmd_study_lightsets(args)
     if args.what == "targets":
         return cmd_study_targets(args)
     if args.what == "pixel":
@@ -378,8 +410,13 @@ def make_parser() -> argparse.ArgumentParser:
                         "references (CSV, MSE vs spp and vs time per map). 'targets': radial "
                         "spectra of tables built for general-noise targets (--tables) against "
                         "the target curve and a direct PCF-matching optimization of the same N "
-                        "(RMS deviation over 0 < nu <= 2, ratio trihex / optimizer).")
-    st.add_argument("what", choices=["uniform", "integration", "pixel", "envmap", "targets"])
+                        "(RMS deviation over 0 < nu <= 2, ratio trihex / optimizer). 'lightsets': "
+                        "light-sample sets alone, no render: relative MSE of unoccluded diffuse "
+                        "irradiance (32 normals) per map and S for the built-in samplers and "
+                        "trihex through envmap's warp, and the trihex_envmap pool (exact and "
+                        "fixed count); a constant map isolates the domain's geometry.")
+    st.add_argument("what", choices=["uniform", "integration", "pixel", "envmap", "lightsets",
+                                     "targets"])
     st.add_argument("--out", default="results/study", help="output directory (default results/study)")
     st.add_argument("-n", type=_positive_int, default=4096, help="points (uniform study; default 4096)")
     st.add_argument("--max-n", type=_positive_int, default=16384,
@@ -390,7 +427,11 @@ def make_parser() -> argparse.ArgumentParser:
     st.add_argument("--samplers", default=None,
                     help="pixel / envmap: comma-separated samplers (default all); trihex:TABLE "
                     "is trihex with another offset table, e.g. trihex:step")
-    st.add_argument("--spp", default="1,4,16,64,256", help="pixel: spp list (default 1,4,16,64,256)")
+    st.add_argument("--spp", default=SPP_DEFAULT,
+                    help="pixel / envmap: spp list (default 1,4,16,64,256); lightsets: light "
+                    "samples per set (default 4,16,64,256)")
+    st.add_argument("--sets", type=_positive_int, default=1024,
+                    help="lightsets: sets per method, map and S (default 1024)")
     st.add_argument("--res", type=_positive_int, default=None,
                     help="pixel / envmap: image size (default 128 / 96)")
     st.add_argument("--maps", default=None,

@@ -1,7 +1,6 @@
 """State-keyed offset tables: ring patches, per-state relaxation, packing, compression."""
 import numpy as np
 
-from trihex import hexlattice as hx
 from trihex.lut import COLUMNS, load_lut, unpack_offsets
 from trihex.tiling import load_tiling
 from trihex_builder import state_lut as sl
@@ -26,18 +25,12 @@ def test01_pack_roundtrip():
     assert np.array_equal(unpack_offsets(packed), off)
 
 
-def test02_relaxation_spreads_the_state_children():
+def test02_relaxation_spreads_the_state_children(monkeypatch):
     rules, states = _interior_states()
     assert len(states) >= 20
     base = load_lut("blue-type")
     geo = [sl._geometry(rules, s)[:2] for s in states]
-    sl._G.clear()
-    sl._G.update(child_position=rules.child_position, base=base.offsets[:rules.n_types],
-                 parent_z=np.concatenate([hx.to_complex(hx.mul_alpha(a)) for a, _ in geo]),
-                 parent_type=np.concatenate([t for _, t in geo]),
-                 parent_state=np.repeat(np.arange(len(geo)), [len(t) for _, t in geo]),
-                 n_states=len(geo), iterations=6, retriangulate=3)
-    sl._G["parent_center"] = np.r_[True, sl._G["parent_state"][1:] != sl._G["parent_state"][:-1]]
+    sl.set_column_inputs(rules, base.offsets, geo, iterations=6, retriangulate=3)
     for r in (0, 8, 35):
         k = r + 1
         _, res = sl._relax_column(r)
@@ -45,6 +38,10 @@ def test02_relaxation_spreads_the_state_children():
         assert disp.shape == (len(geo), k) and np.isfinite(disp).all()
         sp = sl.PARENT_SPACING / np.sqrt(k)
         assert 0 < move < 0.5 and np.abs(disp).max() < 1.5 * sp
+        # patches are independent: one Delaunay batch for all or many small ones agree
+        monkeypatch.setattr(sl, "BATCH_POINTS", 10 ** 7)
+        assert np.abs(sl._relax_column(r)[1]["delta"] - disp).max() < 1e-6 * sp
+        monkeypatch.setattr(sl, "BATCH_POINTS", 4_000)
         # the relaxed centre children are farther from their nearest neighbour on average
         g = sl._G
         z = g["parent_z"][:, None] + (rules.child_position[:, :k] + base.offsets[:, :k, r])[g["parent_type"]]
