@@ -37,7 +37,8 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                          "offset by the mean proposal over its occurrences (~6.6 min on 2 cores). "
                          "--states full: per structural state, Lloyd on a patch of the state's "
                          "tile and its ring (ring children fixed at type-keyed positions); "
-                         "--top 30000 takes 26 min on 2 cores (79 MB). --states compressed: the "
+                         "all 139,343 states take 40 min on 2 cores and 14 GB (325 MB table; --top S keeps the S "
+                         "most frequent). --states compressed: the "
                          "committed default from a full table (5 s, 19 MB at --rows 6000).")
     lut.add_argument("--out", default=None,
                      help="default tables/blue-type.npz (type), tables/blue-full.npz (full), "

@@ -42,15 +42,14 @@ def quality(lut: Lut, n: int = 4096, seeds=range(10)) -> dict:
 
 
 def close_pair_push(lut: Lut, n: int, radius: float, seeds) -> tuple[np.ndarray, np.ndarray, int]:
-    """(sum of offset pushes per flat entry, occurrences per entry, close pairs) over sets."""
-    size = lut.offsets.size
-    push = np.zeros(size, complex)
-    occ = np.zeros(size)
+    """(flat entries seen, their mean push over all their occurrences, close pairs) over
+    the sets of ``seeds`` (sparse: only the entries the sets read)."""
+    entries, pushed, moves = [], [], []
     pairs_total = 0
     r = radius * d_hex(n)
     for seed in seeds:
         pts, entry, scale = sample_uniform(n, lut, seed=int(seed), entries=True)
-        occ += np.bincount(entry, minlength=size)
+        entries.append(entry)
         pairs = cKDTree(pts).query_pairs(r, output_type="ndarray")
         if len(pairs) == 0:
             continue
@@ -59,9 +58,16 @@ def close_pair_push(lut: Lut, n: int, radius: float, seeds) -> tuple[np.ndarray,
         dv = (pts[i, 0] - pts[j, 0]) + 1j * (pts[i, 1] - pts[j, 1])
         d = np.abs(dv)
         move = 0.5 * (r - d) * dv / np.maximum(d, 1e-300) / scale     # entry units
-        np.add.at(push, entry[i], move)
-        np.add.at(push, entry[j], -move)
-    return push, occ, pairs_total
+        pushed += [entry[i], entry[j]]
+        moves += [move, -move]
+    seen, occ = np.unique(np.concatenate(entries), return_counts=True)
+    push = np.zeros(len(seen), complex)
+    if pushed:
+        at = np.searchsorted(seen, np.concatenate(pushed))
+        v = np.concatenate(moves)
+        push = (np.bincount(at, weights=v.real, minlength=len(seen))
+                + 1j * np.bincount(at, weights=v.imag, minlength=len(seen)))
+    return seen, push / occ, pairs_total
 
 
 def repair_lut(table: str | Path, out: str | Path, n: int = 4096, batch: int = 60,
@@ -80,8 +86,8 @@ def repair_lut(table: str | Path, out: str | Path, n: int = 4096, batch: int = 6
     for radius, iterations in schedule:
         for _ in range(iterations):
             seeds = rng.integers(1 << 31, size=batch)
-            push, occ, pairs = close_pair_push(_with_offsets(lut, offsets), n, radius, seeds)
-            flat += np.where(occ > 0, push / np.maximum(occ, 1), 0)
+            seen, push, pairs = close_pair_push(_with_offsets(lut, offsets), n, radius, seeds)
+            flat[seen] += push
             trace.append(round(pairs / batch, 2))
             bar.set_postfix(radius=radius, pairs_per_set=trace[-1])
             bar.update(1)

@@ -119,7 +119,6 @@ def _relax_column(r: int) -> tuple[int, np.ndarray, float]:
     r_own = rad - 2.0 * sp
     n_guard = int(np.ceil(2 * np.pi * (r_own.max() + sp) / sp))
     ring = np.exp(2j * np.pi * np.arange(n_guard) / n_guard)
-    moved = []
     p_edges = np.searchsorted(owner, edges)                               # owner is sorted
     for s_lo, s_hi, p_lo, p_hi in zip(edges[:-1], edges[1:], p_edges[:-1], p_edges[1:]):
         ps = slice(p_lo, p_hi)
@@ -141,8 +140,7 @@ def _relax_column(r: int) -> tuple[int, np.ndarray, float]:
             zz[m] = c[m]
         disp = (zz - z0)[free].reshape(-1, k)                             # centre rows, slot order
         out[s_lo:s_hi] = disp
-        moved.append(np.abs(disp).mean())
-    return r, {"delta": out, "move": np.float64(np.mean(moved) / sp)}
+    return r, {"delta": out}
 
 
 def build_state_lut(out: str | Path, tiling: str | Path | None = None, base: str = "blue-type",
@@ -179,10 +177,11 @@ def build_state_lut(out: str | Path, tiling: str | Path | None = None, base: str
     parts = parts_dir(out)
     results = run_columns({r: r for r in range(COLUMNS)}, _relax_column, parts, fingerprint,
                           workers, "state columns", progress)
-    moves = {}
     for r, res in results.items():
-        delta[:, :r + 1, r], moves[r] = res["delta"], float(res["move"])
+        delta[:, :r + 1, r] = res["delta"]
     delta, reverted = limit_moves(delta)
+    spacing = PARENT_SPACING / np.sqrt(np.arange(1, COLUMNS + 1))
+    moves = [np.abs(delta[:, :r + 1, r]).mean() / spacing[r] for r in range(COLUMNS)]
     n_types = rules.n_types
     rows = np.concatenate([base_lut.offsets[:n_types],
                            base_lut.offsets[_G["parent_type"][_G["parent_center"]]] + delta])
@@ -192,7 +191,7 @@ def build_state_lut(out: str | Path, tiling: str | Path | None = None, base: str
               "coverage": float(pi[chosen].sum()),
               "fallback_states": int(len(states) - len(chosen)),
               "reverted_state_columns": reverted,
-              "mean_move_spacings": float(np.mean(list(moves.values()))),
+              "mean_move_spacings": float(np.mean(moves)),   # after the reverts
               "seconds": round(time.perf_counter() - t0, 1)}
     meta = {"kind": "lut", "target": base_lut.meta.get("target", "blue"),
             "optimizer": "per-state ring-patch Lloyd", "keying": "state",

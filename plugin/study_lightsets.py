@@ -134,8 +134,12 @@ def lightset_study(out: Path, maps=("constant",) + MAPS, spps=(4, 16, 64, 256),
 
 
 def _chart(rows: list[dict], maps: list[str], path: Path) -> None:
-    fig, axes = plt.subplots(1, len(maps), figsize=(3.2 * len(maps), 3.2), squeeze=False)
-    for ax, m in zip(axes[0], maps):
+    cols = min(3, len(maps))
+    grid = (len(maps) + cols - 1) // cols
+    fig, axes = plt.subplots(grid, cols, figsize=(3.6 * cols, 3.2 * grid), squeeze=False)
+    for ax in axes.ravel()[len(maps):]:
+        ax.set_visible(False)
+    for ax, m in zip(axes.ravel(), maps):
         for method in dict.fromkeys(r["method"] for r in rows):
             sel = [r for r in rows if r["map"] == m and r["method"] == method]
             ax.loglog([r["S"] for r in sel], [r["rel_mse"] for r in sel], marker="o", ms=3,
@@ -144,7 +148,8 @@ def _chart(rows: list[dict], maps: list[str], path: Path) -> None:
         ax.set_title(m)
         ax.set_xlabel("light samples S")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].set_ylabel("relative MSE of E(n)")
+    for row in axes:
+        row[0].set_ylabel("relative MSE of E(n)")
     axes[0][-1].legend(fontsize=6)
     fig.suptitle("light-sample sets alone: unoccluded diffuse irradiance, 32 normals")
     fig.tight_layout()

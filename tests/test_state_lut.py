@@ -34,10 +34,10 @@ def test02_relaxation_spreads_the_state_children(monkeypatch):
     for r in (0, 8, 35):
         k = r + 1
         _, res = sl._relax_column(r)
-        disp, move = res["delta"], float(res["move"])
+        disp = res["delta"]
         assert disp.shape == (len(geo), k) and np.isfinite(disp).all()
         sp = sl.PARENT_SPACING / np.sqrt(k)
-        assert 0 < move < 0.5 and np.abs(disp).max() < 1.5 * sp
+        assert 0 < np.abs(disp).mean() < 0.5 * sp and np.abs(disp).max() < 1.5 * sp
         # patches are independent: one Delaunay batch for all or many small ones agree
         monkeypatch.setattr(sl, "BATCH_POINTS", 10 ** 7)
         assert np.abs(sl._relax_column(r)[1]["delta"] - disp).max() < 1e-6 * sp
