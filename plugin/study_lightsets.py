@@ -94,7 +94,8 @@ def lightset_study(out: Path, maps=("constant",) + MAPS, spps=(4, 16, 64, 256),
     import trihex
     trihex.register()
     out.mkdir(parents=True, exist_ok=True)
-    paths = {m: constant_map(out) if m == "constant" else map_path(m) for m in maps}
+    paths = {m: None if m == "constant" else map_path(m) for m in maps}     # check first
+    paths = {m: constant_map(out) if p is None else p for m, p in paths.items()}
     normals = fibonacci_normals()
     rows = []
     bar = tqdm(total=len(maps) * len(spps) * len(methods), desc="light sets",
