@@ -36,8 +36,8 @@ from trihex_builder.states import closure
 
 PARENT_SPACING = float(np.sqrt(3 * hx.LAMBDA * hx.CELL_AREA))   # child units
 GRID = 64.0                     # spacing of the patch layout (child units) >> patch size
-BATCH_POINTS = 4_000            # points per Delaunay batch (Qhull is ~4x faster per point
-                                # on many small batches than on one large one)
+BATCH_POINTS = 4_000            # points per Delaunay batch (whole patches: Qhull is ~3x
+                                # faster per point on many small batches than on one large one)
 MOVE_LIMIT = 0.75               # largest accepted move, in point spacings of the column
 _TRI = np.array([r * (r + 1) // 2 for r in range(COLUMNS + 1)])
 PACKED = int(_TRI[-1])          # 666 entries (slot <= r) per row
@@ -94,7 +94,7 @@ def set_column_inputs(rules, base_offsets: np.ndarray, geometry: list, iteration
     _G["parent_center"] = np.r_[True, _G["parent_state"][1:] != _G["parent_state"][:-1]]
 
 
-def _relax_column(r: int) -> tuple[int, np.ndarray, float]:
+def _relax_column(r: int) -> tuple[int, dict[str, np.ndarray]]:
     """Relaxed displacements (S, r+1) of every optimized state's kept children."""
     g = _G
     k = r + 1

@@ -20,9 +20,6 @@ from trihex.tablefile import TableError, publish
 from trihex.tiling import TILINGS
 
 
-SPP_DEFAULT = "1,4,16,64,256"
-
-
 class CLIError(Exception):
     """A user-facing error: printed as one line, exit code 2."""
 
@@ -201,7 +198,7 @@ def cmd_study_pixel(args) -> None:
     from trihex.study_pixel import SAMPLERS, pixel_study, summarize
     scenes = _csv_list(args.scenes, list(rd.SCENES), "scene") if args.scenes else list(rd.SCENES)
     samplers = _csv_list(args.samplers, SAMPLERS, "sampler") if args.samplers else list(SAMPLERS)
-    spps = _spp_list(args.spp)
+    spps = _spp_list(args.spp or "1,4,16,64,256")
     out = _output_dir(args.out)
     try:
         rows, bias = pixel_study(out, scenes=scenes, spps=spps, seeds=args.seeds or 4,
@@ -233,7 +230,7 @@ def cmd_study_envmap(args) -> None:
     from trihex.study_pixel import summarize
     maps = [m.strip() for m in args.maps.split(",") if m.strip()] if args.maps else list(MAPS)
     samplers = _csv_list(args.samplers, SAMPLERS, "sampler") if args.samplers else list(SAMPLERS)
-    spps = _spp_list(args.spp)
+    spps = _spp_list(args.spp or "1,4,16,64,256")
     out = _output_dir(args.out)
     try:
         rows, bias, chi2 = envmap_study(out, maps=maps, spps=spps, seeds=args.seeds or 3,
@@ -273,10 +270,10 @@ def cmd_study_targets(args) -> None:
 def cmd_study_lightsets(args) -> None:
     from trihex import render as rd
     from trihex.study_envmap import MAPS
-    from trihex.study_lightsets import lightset_study
+    from trihex.study_lightsets import BUILTIN, lightset_study
     maps = ([m.strip() for m in args.maps.split(",") if m.strip()] if args.maps
             else ["constant", *MAPS])
-    spps = _spp_list(args.spp if args.spp != SPP_DEFAULT else "4,16,64,256")
+    spps = _spp_list(args.spp or "4,16,64,256")
     out = _output_dir(args.out)
     try:
         rows = lightset_study(out, maps=maps, spps=spps, sets=args.sets, progress=not args.quiet)
@@ -284,7 +281,7 @@ def cmd_study_lightsets(args) -> None:
         raise CLIError(str(exc)) from None
     best = {}
     for r in rows:
-        if r["method"] in ("independent", "stratified", "multijitter", "ldsampler"):
+        if r["method"] in BUILTIN:
             k = (r["map"], r["S"])
             best[k] = min(best.get(k, np.inf), r["rel_mse"])
     methods = list(dict.fromkeys(r["method"] for r in rows))
@@ -427,7 +424,7 @@ def make_parser() -> argparse.ArgumentParser:
     st.add_argument("--samplers", default=None,
                     help="pixel / envmap: comma-separated samplers (default all); trihex:TABLE "
                     "is trihex with another offset table, e.g. trihex:step")
-    st.add_argument("--spp", default=SPP_DEFAULT,
+    st.add_argument("--spp", default=None,
                     help="pixel / envmap: spp list (default 1,4,16,64,256); lightsets: light "
                     "samples per set (default 4,16,64,256)")
     st.add_argument("--sets", type=_positive_int, default=1024,

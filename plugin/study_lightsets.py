@@ -29,7 +29,8 @@ from trihex.study_envmap import MAPS, map_path  # noqa: E402
 from trihex.study_pixel import COLORS  # noqa: E402
 
 NORMALS = 32
-SAMPLERS = ("independent", "stratified", "multijitter", "ldsampler", "trihex")
+BUILTIN = ("independent", "stratified", "multijitter", "ldsampler")
+SAMPLERS = BUILTIN + ("trihex",)
 POOLS = {"trihex_envmap": "exact", "trihex_envmap:fixed": "fixed"}
 METHODS = SAMPLERS + tuple(POOLS)
 LUM = np.array([0.2126, 0.7152, 0.0722])
