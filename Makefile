@@ -4,10 +4,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 
 # drjit's LLVM backend (variant llvm_ad_rgb) aborts with "LLVM ERROR: Cannot select ...
-# fminimum" on LLVM 14/15: it needs LLVM 19, found here or installed by `make llvm`.
-LLVM_CANDIDATES := /usr/lib/x86_64-linux-gnu/libLLVM.so.19.1 /usr/lib/aarch64-linux-gnu/libLLVM.so.19.1 \
-                   /usr/lib/llvm-19/lib/libLLVM.so.19.1
-FIND_LLVM = $$(for f in $${DRJIT_LIBLLVM_PATH:-} $(LLVM_CANDIDATES); do [ -f "$$f" ] && { echo "$$f"; break; }; done)
+# fminimum" on LLVM 14/15: it needs LLVM >= 19, found by trihex.llvm (the same search the
+# studies use) or installed by `make llvm`.
+FIND_LLVM = $$($(BIN)/python -m trihex.llvm 2>/dev/null)
 WITH_LLVM = DRJIT_LIBLLVM_PATH="$(FIND_LLVM)"
 
 .PHONY: all setup llvm test demo bench clean
@@ -22,13 +21,13 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	touch $@
 
-llvm:
+llvm: $(VENV)/.installed
 	@if [ -n "$(FIND_LLVM)" ]; then \
-	  echo "LLVM 19 for drjit: $(FIND_LLVM)"; \
+	  echo "LLVM for drjit: $(FIND_LLVM)"; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	  echo "installing libllvm19 (drjit's LLVM backend needs LLVM 19)"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null; \
-	  [ -n "$(FIND_LLVM)" ] || { echo "error: libllvm19 installed but libLLVM.so.19.1 not found"; exit 1; }; \
+	  [ -n "$(FIND_LLVM)" ] || { echo "error: libllvm19 installed but no libLLVM >= 19 found"; exit 1; }; \
 	else \
 	  echo "error: drjit's LLVM backend needs LLVM 19 (LLVM 14/15 abort with 'Cannot select ... fminimum')."; \
 	  echo "  fix: sudo apt-get update && sudo apt-get install -y libllvm19, then"; \

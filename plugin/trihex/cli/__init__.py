@@ -1,0 +1,1 @@
+"""The ``trihex`` command line (``trihex.cli.main:main``)."""

@@ -1,0 +1,76 @@
+"""Argument types and the one-line-error parser shared by the CLI's commands."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from trihex.errors import TrihexError
+
+
+class Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line and exit code 2."""
+
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
+    return v
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got '{text}'") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def int_list(text: str) -> list[int]:
+    """argparse type: comma-separated positive integers ('1,4,16')."""
+    try:
+        values = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated positive integers, got '{text}'")
+    return values
+
+
+def names(text: str, valid, what: str, open_prefix: str | None = None) -> list[str]:
+    """Comma-separated names, each in ``valid`` (or starting with ``open_prefix``)."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if t not in valid
+           and not (open_prefix and t.startswith(open_prefix) and len(t) > len(open_prefix))]
+    if bad or not items:
+        raise TrihexError(f"unknown {what} '{','.join(bad) or text}'; valid: {', '.join(valid)}")
+    return items
+
+
+def load_points(path: str) -> np.ndarray:
+    """Read an (N, 2) or (R, N, 2) .npy point file, with one-line errors."""
+    p = Path(path)
+    if not p.is_file():
+        raise TrihexError(f"point file {p} not found")
+    try:
+        a = np.load(p, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise TrihexError(f"point file {p} is not a readable .npy array ({exc})") from None
+    if a.ndim not in (2, 3) or a.shape[-1] != 2 or a.shape[-2] == 0:
+        raise TrihexError(f"point file {p} has shape {a.shape}; expected (N, 2) or (R, N, 2)")
+    if not np.all(np.isfinite(a)):
+        raise TrihexError(f"point file {p} contains NaN or infinite coordinates")
+    return a.astype(np.float64)

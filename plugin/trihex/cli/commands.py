@@ -1,0 +1,160 @@
+"""CLI commands on point sets and tilings: sample, centroids, spectrum, fig2, bench.
+
+Each ``add_*`` function adds one subcommand, with its defaults, to the ``trihex`` parser.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from trihex.cli.args import load_points, positive_int
+from trihex.errors import TrihexError
+from trihex.fileio import check_output, output_dir, save_csv, save_npy
+from trihex.runtime.tiling import TILINGS
+
+
+def add_sample(sub) -> None:
+    p = sub.add_parser("sample", help="a trihex point set in [0,1)^2",
+                       description="Write float64 points in [0,1)^2 from the tiling and an offset "
+                       "table, for a random rigid placement drawn from the seed: exactly N "
+                       "(uniform), or N in expectation following --density (adaptive).")
+    p.add_argument("-n", type=positive_int, required=True, help="number of points")
+    p.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
+    p.add_argument("--table", default=None,
+                   help="offset table name or .npz path (default blue; 'raw' = tile centroids)")
+    p.add_argument("--density", default=None,
+                   help="density image (EXR, PNG luminance, or .npy): adaptive sampling with "
+                   "expected count N; pixel column = floor(x W), row = floor(y H)")
+    p.add_argument("--out", required=True, help="output .npy file")
+    p.set_defaults(func=run_sample)
+
+
+def run_sample(args) -> None:
+    from trihex.sampling import sample
+    out = check_output(args.out)
+    pts = sample(args.n, seed=args.seed, table=args.table, density=args.density)
+    save_npy(out, pts)
+    print(f"wrote {len(pts)} points to {out}")
+
+
+def add_centroids(sub) -> None:
+    p = sub.add_parser("centroids", help="tile centroids of a tiling in [0,1)^2",
+                       description="Write float64 (M, 2) tile centroids in [0,1)^2 of a tiling "
+                       "scaled to n tiles per unit area, under a random rigid placement (M ~ n).")
+    p.add_argument("--tiling", required=True, choices=TILINGS,
+                   metavar="{" + ",".join(TILINGS) + "}")
+    p.add_argument("-n", type=positive_int, required=True, help="tiles per unit area")
+    p.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
+    p.add_argument("--rotation", type=float, default=None,
+                   help="fix the rotation (degrees) instead of drawing it")
+    p.add_argument("--table", default=None, help="tiling table name or .npz path (default: tiling)")
+    p.add_argument("--out", required=True, help="output .npy file")
+    p.set_defaults(func=run_centroids)
+
+
+def run_centroids(args) -> None:
+    from trihex.runtime.tiling import centroids
+    out = check_output(args.out)
+    rot = None if args.rotation is None else np.radians(args.rotation)
+    pts = centroids(args.tiling, args.n, seed=args.seed, table=args.table, rotation=rot)
+    save_npy(out, pts)
+    print(f"wrote {len(pts)} {args.tiling} centroids to {out}")
+
+
+def add_spectrum(sub) -> None:
+    p = sub.add_parser("spectrum", help="power spectrum figure of point sets",
+                       description="Exact-DFT periodogram averaged over the given point sets "
+                       "(each .npy is (N, 2) or (R, N, 2)); writes one figure with the power "
+                       "spectrum, radial power and anisotropy.")
+    p.add_argument("points", nargs="+", help=".npy point files (realizations)")
+    p.add_argument("--out", required=True, help="output .png")
+    p.add_argument("--csv", default=None, help="also write the radial curves as CSV")
+    p.add_argument("--nu-max", type=float, default=3.0, help="largest nu computed (default 3)")
+    p.add_argument("--title", default=None, help="figure title (default: the file names)")
+    p.set_defaults(func=run_spectrum)
+
+
+def run_spectrum(args) -> None:
+    from trihex.analysis import spectrum
+    from trihex.studies import figures
+    out = check_output(args.out)
+    csv_out = check_output(args.csv) if args.csv else None
+    sets = []
+    for f in args.points:
+        a = load_points(f)
+        sets.extend(a if a.ndim == 3 else [a])
+    if any((s < 0).any() or (s >= 1).any() for s in sets):
+        raise TrihexError("points must lie in [0,1)^2")
+    spec = spectrum.periodogram(sets, nu_max=args.nu_max)
+    peak = spectrum.largest_peak(spectrum.peak_spectrum(sets, nu_max=args.nu_max))
+    title = args.title or ", ".join(Path(f).name for f in args.points)
+    figures.save_figure(figures.spectrum_figure(spec, title, nu_show=min(args.nu_max, 2.5)), out)
+    nu, mean, ani = spectrum.radial(spec)
+    if csv_out:
+        save_csv(csv_out, ["nu", "power", "anisotropy_db"], zip(nu, mean, ani))
+    print(f"N = {spec.n_mean:.0f}, {spec.realizations} sets; band power (0,0.5] = "
+          f"{spectrum.band_power(spec):.4f}; largest peak (nu >= 0.5, DC = 1) = {peak[0]:.4f} "
+          f"at nu = {peak[1]:.3f}; wrote {out}" + (f" and {csv_out}" if csv_out else ""))
+
+
+def add_fig2(sub) -> None:
+    p = sub.add_parser("fig2", help="reproduce the paper's Fig. 2 (tilings and centroid spectra)",
+                       description="Tiling pictures, centroid spectra and largest peaks of the "
+                       "four tilings (paper Fig. 2 c-f).")
+    p.add_argument("--out", default="results/fig2", help="output directory (default results/fig2)")
+    p.add_argument("-n", type=positive_int, default=4096,
+                   help="points per realization (default 4096)")
+    p.add_argument("--realizations", type=positive_int, default=10, help="default 10")
+    p.add_argument("--table", default=None, help="tiling table (default: tiling)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_fig2)
+
+
+def run_fig2(args) -> None:
+    from trihex.studies.fig2 import figure2
+    out = output_dir(args.out)
+    figure2(out, n=args.n, realizations=args.realizations, table=args.table,
+            progress=not args.quiet)
+
+
+def add_bench(sub) -> None:
+    p = sub.add_parser("bench", help="sampling speed against numpy's generator, in one run",
+                       description="Uniform sampling time for n = 1e3 .. 1e{max-exp} (best of "
+                       "--repeats) and its ratio to numpy's default_rng().random((n, 2)) "
+                       "measured in the same run; adaptive speed; peak memory of the largest "
+                       "uniform run relative to its output array.")
+    p.add_argument("--max-exp", type=int, default=7, choices=range(3, 9), metavar="{3..8}",
+                   help="largest n = 10^k (default 7)")
+    p.add_argument("--repeats", type=positive_int, default=3, help="default 3")
+    p.add_argument("--table", default=None, help="offset table (default blue)")
+    p.add_argument("--density", default=None, help="density image for the adaptive rows")
+    p.add_argument("--csv", default=None, help="also write the rows as CSV")
+    p.add_argument("--tables", default=None,
+                   help="also time uniform sampling (n = 1e6, best of 5, interleaved) with each "
+                   "of these comma-separated tables, as ratios to the first (e.g. "
+                   "blue-type,step,ramp: is the runtime independent of the target?)")
+    p.add_argument("--render", action="store_true",
+                   help="also time 256^2, 64 spp renders (path_box; env_diffuse = envmap warp, "
+                   "and trihex_envmap with its pool build time) with trihex against Mitsuba's "
+                   "independent sampler (llvm_ad_rgb)")
+    p.set_defaults(func=run_bench)
+
+
+def run_bench(args) -> None:
+    from trihex.studies import bench
+    csv_out = check_output(args.csv) if args.csv else None
+    sizes = tuple(10 ** k for k in range(3, args.max_exp + 1))
+    rows = bench.run_bench(sizes, table=args.table, repeats=args.repeats, density=args.density)
+    bench.print_rows(rows)
+    if csv_out:
+        keys = list(rows[0])
+        save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
+    if args.tables:
+        tables = [t.strip() for t in args.tables.split(",") if t.strip()]
+        bench.print_table_rows(bench.table_speeds(tables, repeats=max(args.repeats, 5)))
+    if args.render:
+        bench.print_render_rows(
+            bench.render_overhead(repeats=args.repeats)
+            + bench.render_overhead("env_diffuse", repeats=args.repeats,
+                                    samplers=("independent", "trihex", "trihex_envmap")))

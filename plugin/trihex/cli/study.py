@@ -1,0 +1,248 @@
+"""``trihex study ...``: one subcommand per study, each owning its options and defaults."""
+from __future__ import annotations
+
+import numpy as np
+
+from trihex.cli.args import int_list, names, non_negative_int, positive_int
+from trihex.fileio import output_dir
+
+_OUT = "results/study"
+
+
+def add_study(sub) -> None:
+    p = sub.add_parser("study", help="studies: point sets, integration, renders, envmaps, targets",
+                       description="Measurement studies; each writes CSV and figures to --out. "
+                       "'trihex study STUDY --help' lists a study's options.")
+    studies = p.add_subparsers(dest="study", metavar="STUDY", required=True,
+                               parser_class=type(p))
+    for add in (_add_uniform, _add_integration, _add_pixel, _add_envmap, _add_lightsets,
+                _add_targets):
+        q = add(studies)
+        q.add_argument("--out", default=_OUT, help=f"output directory (default {_OUT})")
+        q.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+# ------------------------------------------------------------------------- point sets
+def _add_uniform(studies):
+    q = studies.add_parser("uniform", help="blue-noise quality of uniform trihex sets",
+                           description="Spectra, radial power, anisotropy and distances of "
+                           "trihex sets against white noise and a direct Lloyd optimization.")
+    q.add_argument("-n", type=positive_int, default=4096, help="points per set (default 4096)")
+    q.add_argument("--seeds", type=positive_int, default=10, help="sets per sampler (default 10)")
+    q.set_defaults(func=_run_uniform)
+    return q
+
+
+def _run_uniform(args) -> None:
+    from trihex.studies import points
+    out = output_dir(args.out)
+    rows = points.uniform_quality(out, n=args.n, seeds=args.seeds, progress=not args.quiet)
+    print(f"{'sampler':<24} {'band(0,.5]':>10} {'|k|<=4':>8} {'peak':>6} {'aniso dB':>9} "
+          f"{'dmin':>6} {'worst':>6} {'NN':>6}")
+    for r in rows:
+        print(f"{r['sampler']:<24} {r['band_0_0.5']:>10.4f} {r['low_k_le_4']:>8.4f} "
+              f"{r['radial_peak']:>6.2f} {r['anisotropy_db']:>9.2f} {r['dmin_mean']:>6.3f} "
+              f"{r['dmin_worst']:>6.3f} {r['nn_mean']:>6.3f}")
+    print(f"white-noise anisotropy floor: {-10 * np.log10(args.seeds):.2f} dB; wrote "
+          f"{out / 'uniform_quality.png'} and .csv")
+
+
+def _add_integration(studies):
+    q = studies.add_parser("integration", help="2D integration error vs N",
+                           description="MSE vs N on step edges, disks and Gaussians for white, "
+                           "jittered, scrambled Sobol, Lloyd and trihex sets.")
+    q.add_argument("--max-n", type=positive_int, default=16384,
+                   help="largest N, of the sequence 4^3 .. 4^7 (default 16384)")
+    q.add_argument("--seeds", type=positive_int, default=10,
+                   help="realizations per N (default 10)")
+    q.set_defaults(func=_run_integration)
+    return q
+
+
+def _run_integration(args) -> None:
+    from trihex.studies import points
+    out = output_dir(args.out)
+    ns = tuple(4 ** k for k in range(3, 8) if 4 ** k <= args.max_n)
+    rows = points.integration_error(out, ns=ns, seeds=args.seeds, progress=not args.quiet)
+    slopes = {}
+    for r in rows:
+        slopes.setdefault((r["sampler"], r["family"]), r["slope"])
+    for (sampler, family), slope in slopes.items():
+        print(f"{sampler:<22} {family:<12} slope {slope:6.2f}")
+    print(f"wrote {out / 'integration_error.png'} and .csv")
+
+
+# ---------------------------------------------------------------------------- renders
+def _render_options(q, seeds: int, res: int) -> None:
+    q.add_argument("--spp", type=int_list, default=[1, 4, 16, 64, 256],
+                   help="samples per pixel (default 1,4,16,64,256)")
+    q.add_argument("--seeds", type=positive_int, default=seeds,
+                   help=f"renders per sampler and spp (default {seeds})")
+    q.add_argument("--res", type=positive_int, default=res,
+                   help=f"image width and height (default {res})")
+    q.add_argument("--bias-renders", type=non_negative_int, default=16,
+                   help="trihex renders of the bias check (default 16; 0 = off)")
+
+
+def _add_pixel(studies):
+    from trihex.studies.render import SCENES
+    q = studies.add_parser("pixel", help="Mitsuba renders of scenes/ with every sampler",
+                           description="Renders of the scenes with Mitsuba's samplers and trihex "
+                           "against cached references: CSV (scene, sampler, spp, seed, mse, "
+                           "seconds), MSE vs spp, MSE vs time, error spectra, and a bias check "
+                           "of trihex (z-scores).")
+    q.add_argument("--scenes", default=",".join(SCENES),
+                   help=f"comma-separated scenes (default {','.join(SCENES)})")
+    q.add_argument("--samplers", default=None,
+                   help="comma-separated samplers (default all); trihex:TABLE is trihex with "
+                   "another offset table, e.g. trihex:step")
+    _render_options(q, seeds=4, res=128)
+    q.add_argument("--images", action="store_true", help="also write 16-spp PNGs")
+    q.set_defaults(func=_run_pixel)
+    return q
+
+
+def _run_pixel(args) -> None:
+    from trihex.studies import render as rd
+    from trihex.studies.pixel import SAMPLERS, pixel_study, summarize
+    scenes = names(args.scenes, list(rd.SCENES), "scene")
+    samplers = names(args.samplers, SAMPLERS, "sampler", "trihex:") if args.samplers \
+        else list(SAMPLERS)
+    out = output_dir(args.out)
+    rows, bias = pixel_study(out, scenes=scenes, spps=args.spp, seeds=args.seeds, res=args.res,
+                             samplers=samplers, bias_renders=args.bias_renders,
+                             images=args.images, progress=not args.quiet)
+    _print_render_summary(summarize(rows), bias, "scene", 12)
+    print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'}")
+
+
+def _add_envmap(studies):
+    q = studies.add_parser("envmap", help="environment-map lighting with every sampler",
+                           description="Environment maps through Mitsuba's envmap warp on a "
+                           "diffuse and a glossy object, emitter sampling only and MIS, every "
+                           "sampler and trihex_envmap against cached references (CSV, MSE vs "
+                           "spp and vs time per map, chi^2 of trihex_envmap).")
+    q.add_argument("--maps", default=None,
+                   help="comma-separated maps of scenes/envmaps or .exr paths "
+                   "(default sunset,courtyard,forest,sunrise,studio)")
+    q.add_argument("--samplers", default=None, help="comma-separated samplers (default all)")
+    _render_options(q, seeds=3, res=96)
+    q.add_argument("--chi2-sets", type=non_negative_int, default=4096,
+                   help="light-pool sets (64 samples each) of the chi^2 test of trihex_envmap "
+                   "per map (default 4096; 0 = off)")
+    q.set_defaults(func=_run_envmap)
+    return q
+
+
+def _run_envmap(args) -> None:
+    from trihex.studies import render as rd
+    from trihex.studies.envmap import MAPS, SAMPLERS, envmap_study
+    from trihex.studies.pixel import summarize
+    maps = [m.strip() for m in args.maps.split(",") if m.strip()] if args.maps else list(MAPS)
+    samplers = names(args.samplers, SAMPLERS, "sampler", "trihex:") if args.samplers \
+        else list(SAMPLERS)
+    out = output_dir(args.out)
+    rows, bias, chi2 = envmap_study(out, maps=maps, spps=args.spp, seeds=args.seeds,
+                                    res=args.res, samplers=samplers,
+                                    bias_renders=args.bias_renders, chi2_sets=args.chi2_sets,
+                                    progress=not args.quiet)
+    summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
+    _print_render_summary(summ, bias, "map/object/strategy", 28)
+    for m, c in chi2.items():
+        print(f"chi2 {rd.ADAPTIVE_LIGHT} {m}: {c['points']} pool directions (S = "
+              f"{c['sample_count']}, {c['sets']} sets) vs pdf_direction: p = {c['p_value']:.3g}, "
+              + ("passed" if c["passed"] else "REJECTED"))
+    print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
+
+
+def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None:
+    """MSE / seconds / ratio-to-independent table of a render study, then its bias checks."""
+    print(f"{what:<{width}} {'sampler':<12} {'spp':>5} {'MSE':>10} {'seconds':>8} {'MSE/indep':>9}")
+    for key, v in summ.items():
+        scene, sampler, spp = key.split("|")
+        ind = summ.get(f"{scene}|independent|{spp}")
+        ratio = f"{v['mse'] / ind['mse']:9.3f}" if ind else f"{'':9}"
+        print(f"{scene:<{width}} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} "
+              f"{ratio}")
+    for key, b in bias.items():
+        print(f"bias {key}: mean of {b['renders']} renders at {b['spp']} spp, "
+              f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
+
+
+# ------------------------------------------------------------------------- light sets
+def _add_lightsets(studies):
+    q = studies.add_parser("lightsets", help="light-sample sets alone (no render)",
+                           description="Relative MSE of unoccluded diffuse irradiance (32 "
+                           "normals) per map and S for the built-in samplers, trihex through "
+                           "envmap's warp and the trihex_envmap pool (exact and fixed count); a "
+                           "constant map isolates the domain's geometry.")
+    q.add_argument("--maps", default=None,
+                   help="comma-separated maps: constant, maps of scenes/envmaps or .exr paths "
+                   "(default constant,sunset,courtyard,forest,sunrise,studio)")
+    q.add_argument("--spp", type=int_list, default=[4, 16, 64, 256],
+                   help="light samples per set (default 4,16,64,256)")
+    q.add_argument("--sets", type=positive_int, default=1024,
+                   help="sets per method, map and S (default 1024)")
+    q.set_defaults(func=_run_lightsets)
+    return q
+
+
+def _run_lightsets(args) -> None:
+    from trihex.studies.envmap import MAPS
+    from trihex.studies.lightsets import BUILTIN, lightset_study
+    maps = ([m.strip() for m in args.maps.split(",") if m.strip()] if args.maps
+            else ["constant", *MAPS])
+    out = output_dir(args.out)
+    rows = lightset_study(out, maps=maps, spps=args.spp, sets=args.sets, progress=not args.quiet)
+    best: dict = {}
+    for r in rows:
+        if r["method"] in BUILTIN:
+            k = (r["map"], r["S"])
+            best[k] = min(best.get(k, np.inf), r["rel_mse"])
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    print(f"{'map':<10} {'S':>4} " + " ".join(f"{m[:20]:>20}" for m in methods))
+    for (m, s) in dict.fromkeys((r["map"], r["S"]) for r in rows):
+        vals = {r["method"]: r["rel_mse"] for r in rows if r["map"] == m and r["S"] == s}
+        print(f"{m:<10} {s:>4} " + " ".join(f"{vals[k]:>11.3e} ({vals[k] / best[(m, s)]:5.2f})"
+                                           for k in methods))
+    print("relative MSE of unoccluded diffuse irradiance (ratio to the best built-in); wrote "
+          f"{out / 'lightsets.csv'}, {out / 'lightsets.png'}")
+
+
+# ---------------------------------------------------------------------------- targets
+def _add_targets(studies):
+    q = studies.add_parser("targets", help="fidelity of tables built for general targets",
+                           description="Radial spectra of tables built for general-noise "
+                           "targets against the target curve and a direct PCF-matching "
+                           "optimization of the same N (RMS deviation over 0 < nu <= 2, ratio "
+                           "trihex / optimizer).")
+    q.add_argument("--tables", default="step,ramp",
+                   help="comma-separated tables (default step,ramp)")
+    q.add_argument("-n", type=positive_int, default=4096, help="points per set (default 4096)")
+    q.add_argument("--seeds", type=positive_int, default=10, help="sets per table (default 10)")
+    q.add_argument("--optimizer-seeds", type=positive_int, default=10,
+                   help="direct optimizations per table (default 10)")
+    q.add_argument("--iterations", type=positive_int, default=300,
+                   help="gradient steps of each direct optimization (default 300)")
+    q.set_defaults(func=_run_targets)
+    return q
+
+
+def _run_targets(args) -> None:
+    from trihex.errors import TrihexError
+    from trihex.studies.targets import fidelity_study
+    tables = [t.strip() for t in args.tables.split(",") if t.strip()]
+    if not tables:
+        raise TrihexError("--tables expects comma-separated table names, e.g. step,ramp")
+    out = output_dir(args.out)
+    rows = fidelity_study(out, tables=tables, n=args.n, seeds=args.seeds,
+                          optimizer_seeds=args.optimizer_seeds, iterations=args.iterations,
+                          progress=not args.quiet)
+    print(f"{'table':<10} {'target':<36} {'RMS trihex':>10} {'RMS optim.':>10} {'ratio':>6}"
+          f" {'(nu > 0.25)':>18}")
+    for r in rows:
+        print(f"{r['table']:<10} {r['target']:<36} {r['rms_trihex']:>10.4f} "
+              f"{r['rms_optimizer']:>10.4f} {r['ratio']:>6.2f} {r['rms_trihex_above_low']:>6.3f} "
+              f"{r['rms_optimizer_above_low']:>6.3f} {r['ratio_above_low']:>4.2f}")
+    print(f"RMS of radial power - target over 0 < nu <= 2 (and 0.25 < nu <= 2), N = {args.n}; "
+          f"wrote {out / 'targets.png'} and .csv")

@@ -1,0 +1,1 @@
+"""Mitsuba 3 plugins: the ``trihex`` sampler and the ``trihex_envmap`` emitter."""

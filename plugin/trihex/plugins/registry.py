@@ -1,0 +1,46 @@
+"""Registration and property checks shared by the Mitsuba plugins (sampler, emitter)."""
+from __future__ import annotations
+
+from typing import Callable
+
+from trihex.errors import TrihexError
+
+_registered: set[tuple[str, str]] = set()
+
+
+class PluginError(TrihexError, RuntimeError):
+    """A bad plugin property or configuration; the message starts with the plugin's name."""
+
+
+def power_of_two_sets(requested: int, per_set: int, cap: int) -> int:
+    """Largest power of two <= requested that keeps sets * per_set within ``cap`` points
+    (the sampler's bank and the emitter's light pool)."""
+    n = 1 << max(0, int(requested).bit_length() - 1)
+    while n > 1 and n * per_set > cap:
+        n //= 2
+    return n
+
+
+def check_properties(props, valid: tuple[str, ...], error: Callable[[str], Exception]) -> None:
+    """Raise ``error`` naming the first property not in ``valid``."""
+    for name in props.keys():
+        if name not in valid:
+            raise error(f"unknown property '{name}' (valid: {', '.join(valid)})")
+
+
+def register_plugin(kind: str, name: str, make_class: Callable, variant: str | None = None
+                    ) -> None:
+    """Register ``make_class(mi, dr)`` as Mitsuba plugin ``name`` of ``kind`` ('sampler' or
+    'emitter') for ``variant`` (default: the active one), once per variant."""
+    import drjit as dr
+    import mitsuba as mi
+    if variant is not None:
+        mi.set_variant(variant)
+    active = mi.variant()
+    if active is None:
+        raise RuntimeError("no Mitsuba variant is active: call mi.set_variant(...) first")
+    if (name, active) in _registered:
+        return
+    cls = make_class(mi, dr)
+    getattr(mi, f"register_{kind}")(name, lambda props: cls(props))
+    _registered.add((name, active))

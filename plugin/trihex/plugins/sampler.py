@@ -1,0 +1,317 @@
+"""The Mitsuba 3 sampler plugin ``trihex``: trihex point sets in every 2D decision.
+
+Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
+
+* A **bank** of ``sets`` trihex point sets of exactly ``sample_count`` points each (distinct
+  random placements of the tiling, built once per configuration in ``seed()`` and cached
+  in the process) is uploaded as one flat JIT array. By default (``projections =
+  'stratified'``) each set's coordinates are replaced by their rank midpoints, so both 1D
+  projections are stratified like multijitter's while the 2D arrangement is kept; sets are
+  picked among several placements for a low toroidal edge energy (see ``point_bank``).
+* ``next_2d`` for lane l = pixel * spp + s and dimension d hashes (render key, pixel, pass,
+  d) with TEA into a set index, a sample permutation seed and a Cranley-Patterson shift,
+  and returns point ``permute_kensler(s)`` of that set shifted modulo 1. Every pixel thus
+  sees a full set in every dimension, decorrelated across pixels and dimensions; the
+  uniform toroidal shift makes every individual sample exactly uniform (unbiased
+  estimators) whatever the set.
+* ``next_1d`` is a stratified 1D set in the same spirit: (permuted stratum + jitter) / spp.
+* ``emitter_slots`` (e.g. "1": the sample dimensions that feed ``trihex_envmap``, counting
+  every next_1d and next_2d call of a sample from 0; ``direct`` with a pinhole camera in RGB:
+  0 = film position, 1 = emitter): there ``next_2d`` returns a slot code, x = (k spp
+  + permuted sample index + 1/2) / (K spp) for the k-th of K listed dimensions and y one
+  uniform value per pixel and pass, so the emitter gives the pixel's K spp calls distinct
+  slots of one light-sample set (see ``trihex.plugins.envmap``).
+* All heavy work is in ``seed()`` / ``set_sample_count()``; ``next_*`` are pure gathers and
+  hashes (no evaluation), seeds are opaque (re-seeding does not recompile), ``clone()``
+  copies the counters and shares the immutable bank.
+
+In scalar variants the renderer seeds once per pixel and calls ``advance()`` per sample, so
+the sample index is the advance counter instead of the lane.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from trihex.plugins.registry import PluginError, check_properties, power_of_two_sets
+
+PLUGIN = "trihex"
+PROJECTIONS = ("stratified", "trihex")
+_PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots")
+_MAX_BANK_POINTS = 1 << 22          # cap on sets * spp (32 MiB of float32 pairs)
+
+
+def toroidal_energy(points: np.ndarray, k_max: int) -> np.ndarray:
+    """sum_{0<|k|<=k_max} |S(k)|^2 / (N^2 |k|^3) of point sets (C, N, 2) on the unit torus.
+
+    Under a uniform random toroidal shift, the variance of the N-point mean of f is
+    sum_{k != 0} |f_k|^2 |S(k)|^2 / N^2 with S(k) = sum_j exp(2 pi i k.x_j); |k|^-3 is the
+    orientation-averaged power of a straight edge, so this is the expected squared error
+    on edge integrands up to a constant. S over the half-plane kx >= 0 is one batched
+    product of the per-point powers exp(2 pi i x)^kx and exp(2 pi i y)^ky.
+    """
+    kx = np.arange(0, k_max + 1)
+    ky = np.arange(-k_max, k_max + 1)
+    ex = np.exp(2j * np.pi * points[..., 0, None] * kx)                          # (C, N, K+1)
+    ey = np.exp(2j * np.pi * points[..., 1, None] * ky)                          # (C, N, 2K+1)
+    s = np.abs(np.einsum("cnk,cnl->ckl", ex, ey)) ** 2
+    k2 = kx[:, None] ** 2 + ky[None, :] ** 2
+    half = (kx[:, None] > 0) | ((kx[:, None] == 0) & (ky[None, :] > 0))
+    w = np.where(half & (k2 <= k_max ** 2), np.maximum(k2, 1) ** -1.5, 0.0)
+    return (s * w).sum(axis=(1, 2)) / points.shape[1] ** 2
+
+
+@lru_cache(maxsize=8)
+def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "stratified"
+               ) -> np.ndarray:
+    """(sets, spp, 2) float32 trihex sets in [0,1)^2 (distinct placements; cached).
+
+    ``projections='stratified'`` replaces each coordinate by its rank midpoint
+    ((rank + 1/2) / spp): both 1D projections become stratified like multijitter's while
+    the 2D arrangement (the order along each axis) is kept; 'trihex' keeps the raw sets.
+    The sampler wraps every set around the unit torus (Cranley-Patterson shift), where
+    the cut edges of a planar patch meet: of ``candidates(spp)`` x sets placements, the
+    sets with the lowest toroidal edge energy are kept.
+    """
+    from trihex.runtime.lut import load_lut
+    from trihex.runtime.uniform import sample_uniform
+    lut = load_lut(table)
+    ss = np.random.SeedSequence([seed, spp, 0x7A1E])
+    factor = candidates(spp)
+    cand = np.empty((sets * factor, spp, 2), np.float64)
+    for i, child in enumerate(ss.spawn(sets * factor)):
+        cand[i] = sample_uniform(spp, lut, seed=np.random.default_rng(child))
+    if projections == "stratified":
+        cand = latinize(cand)
+    if factor > 1:
+        k_max = int(min(16, max(2, 2 * np.sqrt(spp))))
+        batch = max(1, (1 << 21) // (spp * 3 * k_max))
+        energy = np.concatenate([toroidal_energy(cand[i:i + batch], k_max)
+                                 for i in range(0, len(cand), batch)])
+        cand = cand[np.sort(np.argsort(energy, kind="stable")[:sets])]
+    out = cand.astype(np.float32)
+    # float32 rounding may map x < 1 to 1.0: keep the half-open square
+    np.minimum(out, np.float32(1.0) - np.float32(2.0 ** -24), out=out)
+    return out
+
+
+def latinize(points: np.ndarray) -> np.ndarray:
+    """Stratify both 1D projections: coordinate -> (its rank + 1/2) / N, per set and axis."""
+    n = points.shape[1]
+    ranks = np.argsort(np.argsort(points, axis=1, kind="stable"), axis=1, kind="stable")
+    return (ranks + 0.5) / n
+
+
+def candidates(spp: int) -> int:
+    """Placements drawn per kept set (toroidal selection; 1 = none)."""
+    return 1 if spp < 2 else 8 if spp <= 256 else 2 if spp <= 1024 else 1
+
+
+def _error(message: str) -> PluginError:
+    return PluginError(f"[{PLUGIN} sampler] {message}")
+
+
+def make_sampler_class(mi, dr):
+    """The sampler class for the active variant of ``mi``."""
+    jit = dr.is_jit_v(mi.Float)
+    to_unit = 2.0 ** -24
+
+    class TrihexSampler(mi.Sampler):
+        """Trihex blue-noise point sets per pixel and dimension (see module docs)."""
+
+        def __init__(self, props: "mi.Properties"):
+            super().__init__(props)
+            check_properties(props, _PROPS, _error)
+            if "sample_count" in props and props.get("sample_count") <= 0:
+                raise _error(f"property 'sample_count' must be >= 1 (got "
+                             f"{props.get('sample_count')})")
+            self.table = str(props.get("table", "blue"))
+            self.requested_sets = int(props.get("sets", 256))
+            if self.requested_sets < 1:
+                raise _error(f"property 'sets' must be >= 1 (got {self.requested_sets})")
+            self.projections = str(props.get("projections", "stratified"))
+            if self.projections not in PROJECTIONS:
+                raise _error(f"property 'projections' must be one of {', '.join(PROJECTIONS)} "
+                             f"(got '{self.projections}')")
+            self.base_seed = int(props.get("seed", 0))
+            self.slots_text = str(props.get("emitter_slots", ""))
+            try:
+                self.slots = tuple(int(t) for t in self.slots_text.replace(" ", "").split(",")
+                                   if t)
+            except ValueError:
+                raise _error(f"property 'emitter_slots' must list dimension indices, e.g. "
+                             f"'1' or '1,2' (got '{self.slots_text}')") from None
+            if any(d < 0 for d in self.slots) or len(set(self.slots)) != len(self.slots):
+                raise _error(f"property 'emitter_slots': indices must be distinct and >= 0 "
+                             f"(got '{self.slots_text}')")
+            self._check_table()
+            self._bank_key = None
+            self.bank = mi.Float(0) if jit else None
+            self.n_sets = 1
+            self.key = self._opaque(0)
+            self.dim = self._opaque(0)
+            self.epoch = self._opaque(0)
+
+        # -- configuration -------------------------------------------------------------
+        def _check_table(self) -> None:
+            from trihex.tablefile import TableError
+            from trihex.runtime.lut import load_lut
+            try:
+                load_lut(self.table)
+            except TableError as exc:
+                raise _error(f"property 'table': {exc}") from None
+
+        @staticmethod
+        def _opaque(value):
+            if not jit:
+                return int(value)
+            v = mi.UInt32(value)
+            dr.make_opaque(v)
+            return v
+
+        def _ensure_bank(self) -> None:
+            spp = self.sample_count()
+            key = (self.table, spp, self.requested_sets, self.base_seed, self.projections)
+            if key == self._bank_key:
+                return
+            self.n_sets = power_of_two_sets(self.requested_sets, spp, _MAX_BANK_POINTS)
+            arr = point_bank(self.table, spp, self.n_sets, self.base_seed, self.projections)
+            self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
+            self._bank_key = key
+
+        def set_sample_count(self, spp: int) -> None:
+            if spp <= 0:
+                raise _error(f"sample_count must be >= 1 (got {spp})")
+            super().set_sample_count(spp)
+            self._ensure_bank()
+
+        def seed(self, seed=0, wavefront_size: int = 0xFFFFFFFF) -> None:
+            super().seed(seed, wavefront_size)
+            self._ensure_bank()
+            spp = self.sample_count()
+            if jit and self.wavefront_size() % spp and self.wavefront_size() != 1:
+                raise _error(f"wavefront of {self.wavefront_size()} lanes is not a multiple of "
+                             f"sample_count = {spp}: the sampler needs all samples of a pixel "
+                             "in one pass (remove the integrator's 'samples_per_pass')")
+            s = mi.UInt32(seed) if jit else int(seed)
+            self.key = mi.sample_tea_32(mi.UInt32(self.base_seed) if jit else self.base_seed,
+                                        s)[0]
+            if jit:
+                dr.make_opaque(self.key)
+            self.dim = self._opaque(0)
+            self.epoch = self._opaque(0)
+
+        def advance(self) -> None:
+            self.dim = self._opaque(0)
+            self.epoch = self.epoch + 1
+            if jit:
+                dr.make_opaque(self.epoch)
+
+        def schedule_state(self) -> None:
+            if jit:
+                dr.schedule(self.key, self.dim, self.epoch)
+
+        # -- sampling ------------------------------------------------------------------
+        def _lane(self):
+            """(two hashes of (render key, pixel, pass, dimension), sample index) per lane."""
+            spp = self.sample_count()
+            if jit:
+                idx = dr.arange(mi.UInt32, self.wavefront_size())
+                pixel, s = idx // spp, idx % spp
+                epoch = self.epoch
+            else:
+                s, pixel, epoch = self.epoch % spp, 0, (self.epoch // spp) & 0xFFFF
+            d = self.dim
+            self.dim = d + 1
+            h0, h1 = mi.sample_tea_32(pixel + self.key, d + epoch * 0x10000)
+            return h0, h1, s, pixel, d, epoch
+
+        def _slot_code(self, point, j, pixel, d, epoch):
+            """The slot code of the listed emitter dimensions (module docs), else ``point``."""
+            spp, total = self.sample_count(), len(self.slots) * self.sample_count()
+            g = mi.sample_tea_32(pixel + self.key, 0x5107 + epoch * 0x10000)[0]
+            if not jit:
+                if d not in self.slots:
+                    return point
+                x = (self.slots.index(d) * spp + j + 0.5) / total
+                return mi.Point2f(x, (g >> 8) * to_unit)
+            k = mi.UInt32(0)
+            hit = mi.Bool(False)
+            for i, sd in enumerate(self.slots):
+                m = d == sd
+                hit |= m
+                k = dr.select(m, i, k)
+            code = mi.Point2f((mi.Float(k * spp + j) + 0.5) * (1.0 / total),
+                              mi.Float(g >> 8) * to_unit)
+            return dr.select(hit, code, point)
+
+        def next_2d(self, active=True):
+            spp = self.sample_count()
+            h0, h1, s, pixel, d, epoch = self._lane()
+            j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
+            g0, g1 = mi.sample_tea_32(h1, h0)
+            shift_x = mi.Float(g0 >> 8) * to_unit if jit else (g0 >> 8) * to_unit
+            shift_y = mi.Float(g1 >> 8) * to_unit if jit else (g1 >> 8) * to_unit
+            set_id = h0 & (self.n_sets - 1)
+            if jit:
+                p = dr.gather(mi.Point2f, self.bank, set_id * spp + j, active)
+                x, y = p.x + shift_x, p.y + shift_y
+                x = dr.select(x >= 1, x - 1, x)
+                y = dr.select(y >= 1, y - 1, y)
+                point = mi.Point2f(x, y)
+            else:
+                px, py = self.bank[set_id, j]
+                x = (float(px) + shift_x) % 1.0
+                y = (float(py) + shift_y) % 1.0
+                point = mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
+            return self._slot_code(point, j, pixel, d, epoch) if self.slots else point
+
+        def next_1d(self, active=True):
+            spp = self.sample_count()
+            h0, h1, s = self._lane()[:3]
+            j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
+            jitter = mi.sample_tea_float32(h0, s + 0x51ED27)
+            u = (mi.Float(j) + jitter) * (1.0 / spp) if jit else (j + jitter) / spp
+            return dr.minimum(u, _BELOW_ONE) if jit else min(u, _BELOW_ONE)
+
+        # -- copies --------------------------------------------------------------------
+        def _props(self) -> "mi.Properties":
+            p = mi.Properties(PLUGIN)
+            p["sample_count"] = self.sample_count()
+            p["seed"] = self.base_seed
+            p["table"] = self.table
+            p["sets"] = self.requested_sets
+            p["projections"] = self.projections
+            if self.slots:
+                p["emitter_slots"] = self.slots_text
+            return p
+
+        def fork(self):
+            return TrihexSampler(self._props())
+
+        def clone(self):
+            c = TrihexSampler(self._props())
+            c.bank, c.n_sets, c._bank_key = self.bank, self.n_sets, self._bank_key
+            if not jit:
+                c.key, c.dim, c.epoch = self.key, self.dim, self.epoch
+            if jit and self.wavefront_size() > 0:
+                c.seed(0, self.wavefront_size())     # stores the wavefront size
+                c.key, c.dim, c.epoch = (mi.UInt32(v) for v in (self.key, self.dim, self.epoch))
+            return c
+
+        def to_string(self) -> str:
+            return (f"TrihexSampler[sample_count={self.sample_count()}, table='{self.table}', "
+                    f"sets={self.n_sets}, projections='{self.projections}', "
+                    f"emitter_slots='{self.slots_text}', seed={self.base_seed}]")
+
+    return TrihexSampler
+
+
+_BELOW_ONE = float(np.float32(1.0) - np.float32(2.0 ** -24))
+
+
+def register(variant: str | None = None) -> None:
+    """Register ``trihex`` with Mitsuba for ``variant`` (default: the active one)."""
+    from trihex.plugins.registry import register_plugin
+    register_plugin("sampler", PLUGIN, make_sampler_class, variant)

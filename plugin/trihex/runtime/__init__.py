@@ -1,0 +1,1 @@
+"""Runtime: the tiling, offset tables and uniform / adaptive sampling (numpy)."""

@@ -1,0 +1,1 @@
+"""Studies: renders, figures, benchmarks and one module per study."""

@@ -1,0 +1,1 @@
+"""Data package ``trihex.scenes``: the comparison scenes (found through trihex.resources)."""

@@ -1,0 +1,1 @@
+"""Data package ``trihex.tables``: the committed tables (found through trihex.resources)."""
