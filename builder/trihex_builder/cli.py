@@ -54,7 +54,7 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                      "Non-blue targets: tied PCF matching, --states type only")
     lut.add_argument("--quick", action="store_true",
                      help="type: fewer patches and iterations per column: 2 and 20 for "
-                     "general targets (~11 min on 2 cores instead of ~22; rougher, see README), "
+                     "general targets (~11 min on 2 cores instead of ~22; rougher, see docs/results.md), "
                      "2 and 8 for blue (not timed)")
     lut.add_argument("--states", default="type", choices=["type", "full", "compressed"],
                      help="what the offsets are keyed by: 'type' (407 x 37 x 36, tied Lloyd; "

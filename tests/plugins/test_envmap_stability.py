@@ -1,4 +1,4 @@
-"""Environment lighting where methods fail (envmap issue): (a) trihex through envmap, (b) trihex_envmap."""
+"""Environment lighting where methods fail: (a) trihex through envmap, (b) trihex_envmap."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,34 @@
 """The Mitsuba 3 emitter plugin ``trihex_envmap``: adaptive trihex light samples (method (b)).
 
+.. pluginparameters::
+
+ * - filename
+   - |string|
+   - Latitude-longitude environment map (as ``envmap``). (Required)
+ * - scale
+   - |float|
+   - Radiance scale (as ``envmap``). (Default: 1.0)
+ * - to_world
+   - |transform|
+   - Emitter orientation (as ``envmap``). (Default: identity)
+ * - sample_count
+   - |int|
+   - Light samples per pixel S (spp x emitter samples per pixel sample). (Default: 64)
+ * - sets
+   - |int|
+   - Light-sample sets in the pool, rounded down to a power of two and to at most 2^23
+     points in all (a warning names the value used). (Default: 1024)
+ * - seed
+   - |int|
+   - Seed of the pool's placements. (Default: 0)
+ * - table
+   - |string|
+   - Offset table name or ``.npz`` path. (Default: ``blue``)
+ * - count
+   - |string|
+   - ``exact``: exactly known intensity, random count per set (unbiased); ``fixed``: S
+     points per set, intensity exact up to O(1/S). (Default: ``exact``)
+
 Design:
 
 * Radiance, file loading, ``scale``, ``to_world`` and the Y-up lat-long convention are those
@@ -146,7 +175,7 @@ def light_pool(path: str, mtime: float, sample_count: int, sets: int, seed: int,
         raise _error(f"environment map {path} has {what} texels; radiance must be finite "
                      "(fix or clamp the map)")
     dens = map_luminance(rgb)
-    q = power_of_two_sets(sets, sample_count, _MAX_POOL_POINTS)
+    q = power_of_two_sets(sets, sample_count, _MAX_POOL_POINTS, PLUGIN)
     if not (dens > 0).any():
         return LightPool(np.zeros((0, 2), np.float32), np.zeros(q, np.uint32),
                          np.zeros(q, np.uint32), np.ones(q, np.float32),

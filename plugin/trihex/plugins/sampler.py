@@ -1,5 +1,33 @@
 """The Mitsuba 3 sampler plugin ``trihex``: trihex point sets in every 2D decision.
 
+.. pluginparameters::
+
+ * - sample_count
+   - |int|
+   - Samples per pixel; every pixel gets one full set of this many points in every 2D
+     dimension. (Default: 4)
+ * - seed
+   - |int|
+   - Key of every hash (set choice, permutation, shift); ``mi.render(seed=...)`` is
+     combined with it. (Default: 0)
+ * - table
+   - |string|
+   - Offset table: a name in the installed tables (``blue``, ``blue-type``, ``step``,
+     ``ramp``, ``raw`` = tile centroids) or a path to a ``.npz`` file. (Default: ``blue``)
+ * - sets
+   - |int|
+   - Distinct point sets in the bank, rounded down to a power of two and to at most
+     2^22 points in all (a warning names the value used). (Default: 256)
+ * - projections
+   - |string|
+   - ``stratified``: both 1D projections of every set stratified, its 2D order kept;
+     ``trihex``: the raw sets. (Default: ``stratified``)
+ * - emitter_slots
+   - |string|
+   - Comma-separated sample dimensions (every ``next_1d``/``next_2d`` call of a sample,
+     from 0) that hand ``trihex_envmap`` slot codes; ``"1"`` for ``direct`` with a pinhole
+     camera in RGB. (Default: none)
+
 Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
 
 * A **bank** of ``sets`` trihex point sets of exactly ``sample_count`` points each (distinct
@@ -148,7 +176,8 @@ def make_sampler_class(mi, dr):
             self._check_table()
             self._bank_key = None
             self.bank = mi.Float(0) if jit else None
-            self.n_sets = 1
+            self.n_sets = power_of_two_sets(self.requested_sets, self.sample_count(),
+                                            _MAX_BANK_POINTS, f"{PLUGIN} sampler")
             self.key = self._opaque(0)
             self.dim = self._opaque(0)
             self.epoch = self._opaque(0)
@@ -175,7 +204,8 @@ def make_sampler_class(mi, dr):
             key = (self.table, spp, self.requested_sets, self.base_seed, self.projections)
             if key == self._bank_key:
                 return
-            self.n_sets = power_of_two_sets(self.requested_sets, spp, _MAX_BANK_POINTS)
+            self.n_sets = power_of_two_sets(self.requested_sets, spp, _MAX_BANK_POINTS,
+                                            f"{PLUGIN} sampler")
             arr = point_bank(self.table, spp, self.n_sets, self.base_seed, self.projections)
             self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
             self._bank_key = key
