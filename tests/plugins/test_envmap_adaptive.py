@@ -5,7 +5,7 @@ from scipy import stats
 
 from trihex.runtime.adaptive_exact import ExactSampler
 from trihex.runtime.density import DensityError, from_callable, from_image
-from trihex.plugins.envmap import bilinear, equal_area_density, latlong, map_luminance
+from trihex.plugins.lightpool import bilinear, cell_density, latlong, map_luminance, warp_tables
 from trihex.runtime.lut import load_lut
 
 
@@ -68,23 +68,38 @@ def test02_exact_needs_an_image_and_a_positive_count(lut):
         ExactSampler(0.0, from_image(blob()), lut)
 
 
-def test03_equal_area_density():
+def test03_cell_density_and_warp_tables():
     rgb = np.random.default_rng(1).random((6, 10, 3))
     lum = map_luminance(rgb)
     # texel centres reproduce the texels (u = (x + 1/2) / W; v = y / (H - 1))
     centres = np.array([[(3 + 0.5) / 10, 2 / 5], [(9 + 0.5) / 10, 4 / 5]])
     assert np.allclose(bilinear(lum, centres), [lum[2, 3], lum[4, 9]])
-    d = equal_area_density(lum)
-    g = (np.arange(400) + 0.5) / 400
+    # each equal-area cell holds the mean of the interpolant over it
+    d = cell_density(lum, supersample=64, shape=lum.shape)
+    g = (np.arange(600) + 0.5) / 600
     st = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-    vals = d.evaluate(st)
-    assert np.allclose(vals, bilinear(lum, latlong(st)))
-    assert abs(vals.mean() - d.mean) < 2e-3 * d.mean          # the reported mean integrates D
-    # the max pyramid bounds the interpolant over every box
-    for half in (0.002, 0.01, 0.1):
-        assert (d.box_max(st, half) >= vals - 1e-12).all()
+    vals = bilinear(lum, latlong(st)).reshape(600, 600)
+    assert np.allclose(d, vals.reshape(6, 100, 10, 60).mean(axis=(1, 3)), rtol=2e-3)
+    # support is kept where the sampled mean vanishes but the interpolant does not
+    spike = np.zeros((8, 16))
+    spike[0, 3] = 1.0
+    ds = cell_density(spike, supersample=1, shape=spike.shape)
+    assert ds[0, 3] > 0 and ds[0].sum() > 0 and ds[4:].max() == 0
     # (s, t) = (phi / 2 pi, (1 - cos theta) / 2): the equator is t = 1/2, v = 1/2
     assert np.allclose(latlong(np.array([[0.3, 0.5]])), [[0.3, 0.5]])
+    rows, cols = warp_tables(d)
+    assert rows[0] == 0 and rows[-1] == 1 and np.all(np.diff(rows) >= 0)
+    assert np.allclose(np.diff(rows), d.sum(axis=1) / d.sum(), atol=1e-6)
+    assert np.all(cols[:, 0] == 0) and np.all(cols[:, -1] == 1)
+
+
+def test03b_map_luminance_channels():
+    """One-channel (Y), (H, W) and RGBA maps: luminance of what envmap shows."""
+    y = np.random.default_rng(3).random((4, 8))
+    assert np.allclose(map_luminance(y), y)
+    assert np.allclose(map_luminance(y[..., None]), y)
+    rgba = np.concatenate([np.repeat(y[..., None], 3, -1), np.ones((4, 8, 1))], -1)
+    assert np.allclose(map_luminance(rgba), y)
 
 
 @pytest.fixture(scope="module")
