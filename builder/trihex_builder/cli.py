@@ -154,6 +154,8 @@ def _build(args) -> tuple[dict, Path]:
         args.out = {"type": "tables/blue-type.npz", "full": "tables/blue-full.npz",
                     "compressed": "tables/blue.npz"}[args.states]
     out = Path(args.out)
+    if out.is_dir():
+        raise TrihexError(f"output {out} is a directory; give a .npz file name")
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir() or not os.access(parent, os.W_OK):
         raise TrihexError(f"cannot write {out}: directory {parent} is missing or not writable")

@@ -2,6 +2,7 @@
 
 A table is a zip of .npy members plus ``meta.json``; the metadata carries the format
 version and a SHA-256 over every array (name, dtype, shape, bytes), checked at load.
+:func:`table_array` checks one array's dtype, shape and values for the table's readers.
 """
 from __future__ import annotations
 
@@ -17,9 +18,13 @@ import numpy as np
 
 from trihex.errors import TrihexError
 from trihex.fileio import publish
+from trihex.resources import table_names, tables_dir
 
 FORMAT_VERSION = 1
 _EPOCH = (1980, 1, 1, 0, 0, 0)
+_FIX = "rebuild it with 'trihex build' or restore it with 'git checkout tables/'"
+#: dtype kinds of :func:`table_array`: the numpy kinds each accepts, and its name.
+_KINDS = {"i": ("iu", "an integer"), "f": ("f", "a float"), "c": ("c", "a complex")}
 
 
 class TableError(TrihexError):
@@ -44,6 +49,8 @@ def content_checksum(arrays: dict[str, np.ndarray]) -> str:
 def save_table(path: str | os.PathLike, arrays: dict[str, np.ndarray], meta: dict) -> str:
     """Write arrays + metadata atomically (temp file, then rename); returns the checksum."""
     path = Path(path)
+    if path.is_dir():
+        raise TableError(f"output {path} is a directory; give a .npz file name")
     meta = dict(meta, format_version=FORMAT_VERSION, checksum=content_checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -69,12 +76,21 @@ def save_table(path: str | os.PathLike, arrays: dict[str, np.ndarray], meta: dic
     return meta["checksum"]
 
 
+def _not_found(path: Path) -> str:
+    """Message for a missing table: the installed names for a name, else the fix."""
+    if path.parent.resolve() == tables_dir().resolve():
+        return (f"table '{path.stem}' not found in {path.parent}; available tables: "
+                f"{', '.join(table_names())} (or give the path of a .npz file)")
+    return f"table file {path} not found; {_FIX}"
+
+
 def load_table(path: str | os.PathLike, kind: str | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """Read and verify a table file; raises TableError with the file name and the fix."""
     path = Path(path)
-    fix = "rebuild it with 'trihex build' or restore it with 'git checkout tables/'"
+    if path.is_dir():
+        raise TableError(f"table {path} is a directory; give a table name or a .npz file")
     if not path.is_file():
-        raise TableError(f"table file {path} not found; {fix}")
+        raise TableError(_not_found(path))
     try:
         with zipfile.ZipFile(path) as zf:
             meta = json.loads(zf.read("meta.json"))
@@ -85,13 +101,48 @@ def load_table(path: str | os.PathLike, kind: str | None = None) -> tuple[dict[s
                         arrays[name[:-4]] = np.lib.format.read_array(
                             io.BytesIO(fh.read()), allow_pickle=False)
     except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as exc:
-        raise TableError(f"table file {path} is truncated or corrupt ({exc}); {fix}") from None
+        raise TableError(f"table file {path} is truncated or corrupt ({exc}); {_FIX}") from None
     version = meta.get("format_version")
     if version != FORMAT_VERSION:
         raise TableError(f"table file {path} has format version {version}, this trihex reads "
-                         f"version {FORMAT_VERSION}; {fix}")
+                         f"version {FORMAT_VERSION}; {_FIX}")
     if kind is not None and meta.get("kind") != kind:
-        raise TableError(f"table file {path} is a '{meta.get('kind')}' table, expected '{kind}'")
+        raise TableError(f"table file {path} is a '{meta.get('kind')}' table, expected '{kind}'; "
+                         f"give a {kind} table")
     if content_checksum(arrays) != meta.get("checksum"):
-        raise TableError(f"table file {path} fails its checksum (corrupt); {fix}")
+        raise TableError(f"table file {path} fails its checksum (corrupt); {_FIX}")
     return arrays, meta
+
+
+def _shape_text(shape: tuple) -> str:
+    """A shape as numpy prints it; named (free) sizes appear as their names."""
+    return "(" + ", ".join(map(str, shape)) + ("," if len(shape) == 1 else "") + ")"
+
+
+def table_array(path: str | os.PathLike, arrays: dict[str, np.ndarray], name: str,
+                shape: tuple[int | str, ...], kind: str, fix: str, below: int | None = None,
+                layout: str | None = None) -> np.ndarray:
+    """The array ``name`` of a loaded table, checked; a TableError names file, array and fix.
+
+    ``shape`` holds sizes, or names for sizes that are free; ``kind`` is 'i' (integer), 'f'
+    (float) or 'c' (complex). Float and complex values must be finite; integer values must
+    lie in [0, below) when ``below`` is given. ``layout`` describes the axes in the message.
+    """
+    if name not in arrays:
+        raise TableError(f"table file {path} lacks the array '{name}'; {fix}")
+    a = arrays[name]
+    kinds, what = _KINDS[kind]
+    if a.dtype.kind not in kinds:
+        raise TableError(f"table file {path}: array '{name}' has dtype {a.dtype}, expected "
+                         f"{what} array; {fix}")
+    if a.ndim != len(shape) or any(isinstance(e, int) and e != f for e, f in zip(shape, a.shape)):
+        axes = f" ({layout})" if layout else ""
+        raise TableError(f"table file {path}: array '{name}' has shape {a.shape}, expected "
+                         f"{_shape_text(shape)}{axes}; {fix}")
+    if kind != "i" and not np.isfinite(a).all():
+        raise TableError(f"table file {path}: array '{name}' holds {int((~np.isfinite(a)).sum())} "
+                         f"NaN or infinite values; {fix}")
+    if below is not None and a.size and (a.min() < 0 or a.max() >= below):
+        raise TableError(f"table file {path}: array '{name}' holds values outside [0, {below}) "
+                         f"(found {a.min()} .. {a.max()}); {fix}")
+    return a

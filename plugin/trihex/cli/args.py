@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from trihex.errors import TrihexError
+from trihex.runtime.tiling import check_count
 
 
 class Parser(argparse.ArgumentParser):
@@ -25,6 +26,27 @@ def positive_int(text: str) -> int:
     if v <= 0:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
     return v
+
+
+def point_count(text: str) -> int:
+    """argparse type: a point count, 1 <= n <= MAX_POINTS (2**28)."""
+    try:
+        return check_count(positive_int(text))
+    except TrihexError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def float_in(lo: float, hi: float):
+    """argparse type factory: a number in [lo, hi]."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = np.nan
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"expected a number in [{lo:g}, {hi:g}], got '{text}'")
+        return v
+    return parse
 
 
 def non_negative_int(text: str) -> int:

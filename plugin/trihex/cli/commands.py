@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from trihex.cli.args import load_points, positive_int
+from trihex.cli.args import float_in, load_points, point_count, positive_int
 from trihex.errors import TrihexError
 from trihex.fileio import check_output, output_dir, save_csv, save_npy
-from trihex.runtime.tiling import TILINGS
+from trihex.runtime.tiling import TILINGS, load_tiling
 
 
 def add_sample(sub) -> None:
@@ -19,7 +19,8 @@ def add_sample(sub) -> None:
                        description="Write float64 points in [0,1)^2 from the tiling and an offset "
                        "table, for a random rigid placement drawn from the seed: exactly N "
                        "(uniform), or N in expectation following --density (adaptive).")
-    p.add_argument("-n", type=positive_int, required=True, help="number of points")
+    p.add_argument("-n", type=positive_int, required=True,
+                   help="number of points (at most 2**28)")
     p.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
     p.add_argument("--table", default=None,
                    help="offset table name or .npz path (default blue; 'raw' = tile centroids)")
@@ -44,7 +45,8 @@ def add_centroids(sub) -> None:
                        "scaled to n tiles per unit area, under a random rigid placement (M ~ n).")
     p.add_argument("--tiling", required=True, choices=TILINGS,
                    metavar="{" + ",".join(TILINGS) + "}")
-    p.add_argument("-n", type=positive_int, required=True, help="tiles per unit area")
+    p.add_argument("-n", type=positive_int, required=True,
+                   help="tiles per unit area (at most 2**28)")
     p.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
     p.add_argument("--rotation", type=float, default=None,
                    help="fix the rotation (degrees) instead of drawing it")
@@ -70,14 +72,13 @@ def add_spectrum(sub) -> None:
     p.add_argument("points", nargs="+", help=".npy point files (realizations)")
     p.add_argument("--out", required=True, help="output .png")
     p.add_argument("--csv", default=None, help="also write the radial curves as CSV")
-    p.add_argument("--nu-max", type=float, default=3.0, help="largest nu computed (default 3)")
+    p.add_argument("--nu-max", type=float_in(1.0, 10.0), default=3.0,
+                   help="largest nu computed, 1 .. 10 (default 3)")
     p.add_argument("--title", default=None, help="figure title (default: the file names)")
     p.set_defaults(func=run_spectrum)
 
 
 def run_spectrum(args) -> None:
-    from trihex.analysis import spectrum
-    from trihex.studies import figures
     out = check_output(args.out)
     csv_out = check_output(args.csv) if args.csv else None
     sets = []
@@ -86,6 +87,8 @@ def run_spectrum(args) -> None:
         sets.extend(a if a.ndim == 3 else [a])
     if any((s < 0).any() or (s >= 1).any() for s in sets):
         raise TrihexError("points must lie in [0,1)^2")
+    from trihex.analysis import spectrum      # after the checks: bad input fails fast
+    from trihex.studies import figures
     spec = spectrum.periodogram(sets, nu_max=args.nu_max)
     peak = spectrum.largest_peak(spectrum.peak_spectrum(sets, nu_max=args.nu_max))
     title = args.title or ", ".join(Path(f).name for f in args.points)
@@ -103,7 +106,7 @@ def add_fig2(sub) -> None:
                        description="Tiling pictures, centroid spectra and largest peaks of the "
                        "four tilings (paper Fig. 2 c-f).")
     p.add_argument("--out", default="results/fig2", help="output directory (default results/fig2)")
-    p.add_argument("-n", type=positive_int, default=4096,
+    p.add_argument("-n", type=point_count, default=4096,
                    help="points per realization (default 4096)")
     p.add_argument("--realizations", type=positive_int, default=10, help="default 10")
     p.add_argument("--table", default=None, help="tiling table (default: tiling)")
@@ -112,8 +115,9 @@ def add_fig2(sub) -> None:
 
 
 def run_fig2(args) -> None:
-    from trihex.studies.fig2 import figure2
+    load_tiling(args.table)                     # a bad table fails before the output directory
     out = output_dir(args.out)
+    from trihex.studies.fig2 import figure2    # matplotlib: after the checks
     figure2(out, n=args.n, realizations=args.realizations, table=args.table,
             progress=not args.quiet)
 
@@ -141,17 +145,30 @@ def add_bench(sub) -> None:
     p.set_defaults(func=run_bench)
 
 
+def _bench_tables(text: str | None) -> list[str]:
+    """The --tables of bench, each loaded now so that a bad one fails before any timing."""
+    from trihex.runtime.lut import load_lut
+    tables = [t.strip() for t in text.split(",") if t.strip()] if text else []
+    if text and not tables:
+        raise TrihexError(f"--tables expects comma-separated table names, got '{text}'")
+    for t in tables:
+        load_lut(t)
+    return tables
+
+
 def run_bench(args) -> None:
+    from trihex.runtime.density import as_density
     from trihex.studies import bench
     csv_out = check_output(args.csv) if args.csv else None
+    density = as_density(args.density) if args.density else None      # read before timing
+    tables = _bench_tables(args.tables)
     sizes = tuple(10 ** k for k in range(3, args.max_exp + 1))
-    rows = bench.run_bench(sizes, table=args.table, repeats=args.repeats, density=args.density)
+    rows = bench.run_bench(sizes, table=args.table, repeats=args.repeats, density=density)
     bench.print_rows(rows)
     if csv_out:
         keys = list(rows[0])
         save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
-    if args.tables:
-        tables = [t.strip() for t in args.tables.split(",") if t.strip()]
+    if tables:
         bench.print_table_rows(bench.table_speeds(tables, repeats=max(args.repeats, 5)))
     if args.render:
         bench.print_render_rows(

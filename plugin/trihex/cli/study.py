@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from trihex.cli.args import int_list, names, non_negative_int, positive_int
+from trihex.cli.args import int_list, names, non_negative_int, point_count, positive_int
+from trihex.errors import TrihexError
 from trihex.fileio import output_dir
 
 _OUT = "results/study"
@@ -27,15 +28,15 @@ def _add_uniform(studies):
     q = studies.add_parser("uniform", help="blue-noise quality of uniform trihex sets",
                            description="Spectra, radial power, anisotropy and distances of "
                            "trihex sets against white noise and a direct Lloyd optimization.")
-    q.add_argument("-n", type=positive_int, default=4096, help="points per set (default 4096)")
+    q.add_argument("-n", type=point_count, default=4096, help="points per set (default 4096)")
     q.add_argument("--seeds", type=positive_int, default=10, help="sets per sampler (default 10)")
     q.set_defaults(func=_run_uniform)
     return q
 
 
 def _run_uniform(args) -> None:
-    from trihex.studies import points
     out = output_dir(args.out)
+    from trihex.studies import points          # matplotlib: after the checks
     rows = points.uniform_quality(out, n=args.n, seeds=args.seeds, progress=not args.quiet)
     print(f"{'sampler':<24} {'band(0,.5]':>10} {'|k|<=4':>8} {'peak':>6} {'aniso dB':>9} "
           f"{'dmin':>6} {'worst':>6} {'NN':>6}")
@@ -60,9 +61,12 @@ def _add_integration(studies):
 
 
 def _run_integration(args) -> None:
-    from trihex.studies import points
-    out = output_dir(args.out)
     ns = tuple(4 ** k for k in range(3, 8) if 4 ** k <= args.max_n)
+    if not ns:
+        raise TrihexError(f"--max-n {args.max_n} is below the smallest N of the sequence "
+                          "4^3 .. 4^7; give --max-n 64 or more")
+    out = output_dir(args.out)
+    from trihex.studies import points          # matplotlib: after the checks
     rows = points.integration_error(out, ns=ns, seeds=args.seeds, progress=not args.quiet)
     slopes = {}
     for r in rows:
@@ -138,7 +142,7 @@ def _run_envmap(args) -> None:
     from trihex.studies import render as rd
     from trihex.studies.envmap import MAPS, SAMPLERS, envmap_study
     from trihex.studies.pixel import summarize
-    maps = [m.strip() for m in args.maps.split(",") if m.strip()] if args.maps else list(MAPS)
+    maps = _maps(args.maps, list(MAPS))
     samplers = names(args.samplers, SAMPLERS, "sampler", "trihex:") if args.samplers \
         else list(SAMPLERS)
     out = output_dir(args.out)
@@ -153,6 +157,18 @@ def _run_envmap(args) -> None:
               f"{c['sample_count']}, {c['sets']} sets) vs pdf_direction: p = {c['p_value']:.3g}, "
               + ("passed" if c["passed"] else "REJECTED"))
     print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
+
+
+def _maps(text: str | None, default: list[str], extra: tuple[str, ...] = ()) -> list[str]:
+    """The --maps of a study (envmaps, or the names in ``extra``), checked before any output."""
+    from trihex.studies.envmap import map_path
+    maps = [m.strip() for m in text.split(",") if m.strip()] if text else default
+    if not maps:
+        raise TrihexError(f"--maps expects comma-separated map names, got '{text}'")
+    for m in maps:
+        if m not in extra:
+            map_path(m)
+    return maps
 
 
 def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None:
@@ -190,8 +206,7 @@ def _add_lightsets(studies):
 def _run_lightsets(args) -> None:
     from trihex.studies.envmap import MAPS
     from trihex.studies.lightsets import BUILTIN, lightset_study
-    maps = ([m.strip() for m in args.maps.split(",") if m.strip()] if args.maps
-            else ["constant", *MAPS])
+    maps = _maps(args.maps, ["constant", *MAPS], extra=("constant",))
     out = output_dir(args.out)
     rows = lightset_study(out, maps=maps, spps=args.spp, sets=args.sets, progress=not args.quiet)
     best: dict = {}
@@ -218,7 +233,7 @@ def _add_targets(studies):
                            "trihex / optimizer).")
     q.add_argument("--tables", default="step,ramp",
                    help="comma-separated tables (default step,ramp)")
-    q.add_argument("-n", type=positive_int, default=4096, help="points per set (default 4096)")
+    q.add_argument("-n", type=point_count, default=4096, help="points per set (default 4096)")
     q.add_argument("--seeds", type=positive_int, default=10, help="sets per table (default 10)")
     q.add_argument("--optimizer-seeds", type=positive_int, default=10,
                    help="direct optimizations per table (default 10)")
@@ -229,12 +244,11 @@ def _add_targets(studies):
 
 
 def _run_targets(args) -> None:
-    from trihex.errors import TrihexError
-    from trihex.studies.targets import fidelity_study
     tables = [t.strip() for t in args.tables.split(",") if t.strip()]
     if not tables:
         raise TrihexError("--tables expects comma-separated table names, e.g. step,ramp")
     out = output_dir(args.out)
+    from trihex.studies.targets import fidelity_study   # matplotlib: after the checks
     rows = fidelity_study(out, tables=tables, n=args.n, seeds=args.seeds,
                           optimizer_seeds=args.optimizer_seeds, iterations=args.iterations,
                           progress=not args.quiet)

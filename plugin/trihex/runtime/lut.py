@@ -14,11 +14,14 @@ from functools import lru_cache
 
 import numpy as np
 
-from trihex.tablefile import TableError, load_table
+from trihex.tablefile import TableError, load_table, table_array
 from trihex.runtime.tiling import Tiling, load_tiling
 from trihex.resources import resolve_table
 
 COLUMNS = 36
+SLOTS = 37
+PACKED = COLUMNS * (COLUMNS + 1) // 2       # entries slot <= r of one row
+_FIX = "rebuild it with 'trihex build lut'"
 
 
 @dataclass(frozen=True)
@@ -86,33 +89,52 @@ def unpack_offsets(packed: np.ndarray) -> np.ndarray:
     return out
 
 
+def _offsets(path: str, arrays: dict[str, np.ndarray], rows: int | str) -> np.ndarray:
+    """Complex offsets (K, 37, 36) of a LUT table, from ``offsets`` or ``offsets_packed``.
+
+    ``rows`` is the row count (the tiling's type count) or, when free, its name.
+    """
+    what = "tile types" if isinstance(rows, int) else rows
+    if "offsets_packed" in arrays:              # state-keyed tables store slot <= r only
+        off = unpack_offsets(table_array(path, arrays, "offsets_packed", (rows, PACKED, 2), "f",
+                                         _FIX, layout=f"{what} x entries slot <= column x 2"))
+    else:
+        off = table_array(path, arrays, "offsets", (rows, SLOTS, COLUMNS, 2), "f", _FIX,
+                          layout=f"{what} x slots x columns x 2")
+    off = off.astype(np.float64)
+    return off[..., 0] + 1j * off[..., 1]
+
+
+def _state_arrays(path: str, arrays: dict[str, np.ndarray], rows: int, n_types: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(key_of_state, state_trans, root_state, row_type) of a state-keyed table, checked."""
+    key = table_array(path, arrays, "key_of_state", ("states",), "i", _FIX, below=rows)
+    n_states = len(key)
+    trans = table_array(path, arrays, "state_trans", (n_states, SLOTS), "i", _FIX, below=n_states)
+    root = table_array(path, arrays, "root_state", ("roots",), "i", _FIX, below=n_states)
+    state_type = table_array(path, arrays, "state_type", (n_states,), "i", _FIX, below=n_types)
+    row_type = np.zeros(rows, np.int64)         # rows of state-keyed tables keep one type
+    row_type[key] = state_type
+    return key.astype(np.int64), trans.astype(np.int32), root.astype(np.int64), row_type
+
+
 @lru_cache(maxsize=8)
 def _load(path: str, mtime: float) -> Lut:
     arrays, meta = load_table(path, kind="lut")
     tiling = load_tiling(meta.get("tiling_table", None) and resolve_table(meta["tiling_table"]))
     if meta.get("tiling_checksum") != tiling.meta.get("checksum"):
         raise TableError(f"table file {path} was built for another tiling table "
-                         f"(checksum {str(meta.get('tiling_checksum'))[:12]}); rebuild it with "
-                         "'trihex build --lut'")
-    try:
-        if "offsets_packed" in arrays:          # state-keyed tables store slot <= r only
-            off = unpack_offsets(arrays["offsets_packed"])
-        else:
-            off = arrays["offsets"]
-        off = off.astype(np.float64)
-        offsets = off[..., 0] + 1j * off[..., 1]
-        trans = arrays.get("state_trans")
-        key = arrays["key_of_state"].astype(np.int64)
-        row_type = None
-        if "state_type" in arrays:                 # rows of state-keyed tables keep one type
-            row_type = np.zeros(len(offsets), np.int64)
-            row_type[key] = arrays["state_type"]
-        return Lut(offsets=offsets, key_of_state=key,
-                   state_trans=None if trans is None else trans.astype(np.int32),  # 3 % faster
-                   root_state=None if trans is None else arrays["root_state"].astype(np.int64),
-                   tiling=tiling, meta=meta, row_type=row_type)
-    except KeyError as exc:
-        raise TableError(f"table file {path} lacks the array {exc}; rebuild it") from None
+                         f"(checksum {str(meta.get('tiling_checksum'))[:12]}); {_FIX}")
+    n_types = tiling.irregular.n_types
+    if "state_trans" not in arrays:             # type-keyed: one row per tile type
+        offsets = _offsets(path, arrays, n_types)
+        key = table_array(path, arrays, "key_of_state", (n_types,), "i", _FIX, below=n_types)
+        return Lut(offsets=offsets, key_of_state=key.astype(np.int64), state_trans=None,
+                   root_state=None, tiling=tiling, meta=meta)
+    offsets = _offsets(path, arrays, "rows")
+    key, trans, root, row_type = _state_arrays(path, arrays, len(offsets), n_types)
+    return Lut(offsets=offsets, key_of_state=key, state_trans=trans,  # int32: 3 % faster
+               root_state=root, tiling=tiling, meta=meta, row_type=row_type)
 
 
 def load_lut(table: str | os.PathLike | None = None) -> Lut:

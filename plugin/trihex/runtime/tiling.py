@@ -15,12 +15,15 @@ import numpy as np
 from trihex.runtime import hexlattice as hx
 from trihex.errors import TrihexError
 from trihex.resources import resolve_table
-from trihex.tablefile import TableError, load_table
+from trihex.tablefile import load_table, table_array
 
 TILINGS = ("hexagon", "irregular-hextile", "trihex", "irregular-trihex")
 #: Bound on the distance from a tile's centroid to any point of its limit region (own units).
 TILE_REACH = 2.5
 DEFAULT_TABLE = "tiling"
+#: Largest count (points or tiles) one call produces: 2**28 points are 4 GiB of float64.
+MAX_POINTS = 2 ** 28
+_FIX = "rebuild it with 'trihex build tiling'"
 
 
 @dataclass(frozen=True)
@@ -72,27 +75,33 @@ class Tiling:
         return self.irregular if name == "irregular-trihex" else self.regular
 
 
-def _ruleset(a: dict[str, np.ndarray], prefix: str) -> RuleSet:
-    return RuleSet(child_type=a[f"{prefix}_child_type"].astype(np.int64),
-                   child_offset=a[f"{prefix}_child_offset"].astype(np.int64),
-                   centroid=a[f"{prefix}_centroid"].astype(np.complex128),
-                   cells=a[f"{prefix}_cells"].astype(np.int64),
-                   type_class=a[f"{prefix}_type_class"].astype(np.int64),
-                   root_types=a[f"{prefix}_root_types"].astype(np.int64),
-                   root_radius=float(np.asarray(a[f"{prefix}_root_radius"]).reshape(-1)[0]))
+def _ruleset(path: str, a: dict[str, np.ndarray], prefix: str) -> RuleSet:
+    """The rule set ``prefix`` ('irregular', 'regular') of a tiling table, every array checked."""
+    def get(name: str, shape: tuple, kind: str, below: int | None = None) -> np.ndarray:
+        return table_array(path, a, f"{prefix}_{name}", shape, kind, _FIX, below=below)
+
+    centroid = get("centroid", ("types",), "c")
+    n = len(centroid)
+    return RuleSet(child_type=get("child_type", (n, hx.LAMBDA), "i", below=n).astype(np.int64),
+                   child_offset=get("child_offset", (n, hx.LAMBDA, 2), "i").astype(np.int64),
+                   centroid=centroid.astype(np.complex128),
+                   cells=get("cells", (n, 3, 2), "i").astype(np.int64),
+                   type_class=get("type_class", (n,), "i", below=hx.LAMBDA).astype(np.int64),
+                   root_types=get("root_types", ("roots",), "i", below=n).astype(np.int64),
+                   root_radius=float(get("root_radius", (), "f")))
 
 
 @lru_cache(maxsize=8)
 def _load_cached(path: str, mtime: float) -> Tiling:
     arrays, meta = load_table(path, kind="tiling")
-    try:
-        return Tiling(irregular=_ruleset(arrays, "irregular"), regular=_ruleset(arrays, "regular"),
-                      hextile_shapes=arrays["hextile_shapes"].astype(np.int64),
-                      hextile_centroid=arrays["hextile_centroid"].astype(np.complex128),
-                      meta=meta)
-    except KeyError as exc:
-        raise TableError(f"table file {path} lacks the array {exc}; rebuild it with "
-                         "'trihex build'") from None
+    lam = hx.LAMBDA
+    return Tiling(irregular=_ruleset(path, arrays, "irregular"),
+                  regular=_ruleset(path, arrays, "regular"),
+                  hextile_shapes=table_array(path, arrays, "hextile_shapes", (lam, lam, 2), "i",
+                                             _FIX).astype(np.int64),
+                  hextile_centroid=table_array(path, arrays, "hextile_centroid", (lam,), "c",
+                                               _FIX).astype(np.complex128),
+                  meta=meta)
 
 
 def load_tiling(table: str | os.PathLike | None = None) -> Tiling:
@@ -218,11 +227,20 @@ def _cells_in_window(placement: Placement, reach: float) -> np.ndarray:
     return np.concatenate(out)
 
 
+def check_count(n, what: str = "points") -> int:
+    """``n`` as an int: a positive integer at most MAX_POINTS, else a TrihexError."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
+        raise TrihexError(f"n must be a positive integer, got {n!r}")
+    if n > MAX_POINTS:
+        raise TrihexError(f"n = {n} exceeds the limit of {MAX_POINTS} (2**28) {what} per call; "
+                          "use a smaller n (or several calls with different seeds)")
+    return int(n)
+
+
 def _validate(tiling: str, n) -> None:
     if tiling not in TILINGS:
         raise TrihexError(f"unknown tiling '{tiling}'; choose one of {', '.join(TILINGS)}")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
-        raise TrihexError(f"n must be a positive integer, got {n!r}")
+    check_count(n, "tiles")
 
 
 def window_tiles(tiling: str, n: int, seed: int | None = 0, table: str | os.PathLike | None = None,
@@ -255,7 +273,7 @@ def window_tiles(tiling: str, n: int, seed: int | None = 0, table: str | os.Path
 
 def centroids(tiling: str, n: int, seed: int | None = 0, table: str | os.PathLike | None = None,
               rotation: float | None = None) -> np.ndarray:
-    """Tile centroids of one of the four tilings in [0,1)^2, about n of them.
+    """Tile centroids of one of the four tilings in [0,1)^2, about n (<= MAX_POINTS) of them.
 
     The tiling is scaled so that one tile has area 1/n and placed by a random rigid
     motion drawn from ``seed``. Returns float64 (M, 2); M ~ n fluctuates with the

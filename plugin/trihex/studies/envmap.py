@@ -77,11 +77,12 @@ def check_map(path: Path) -> dict:
 
 def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3, res: int = 96,
                  samplers=SAMPLERS, objects=tuple(OBJECTS), strategies=tuple(STRATEGIES),
-                 bias_renders: int = 16, chi2_sets: int = 4096, progress: bool = True
-                 ) -> tuple[list[dict], dict, dict]:
+                 bias_renders: int = 16, chi2_sets: int = 4096, progress: bool = True,
+                 bias_spps=(16,)) -> tuple[list[dict], dict, dict]:
     """Render, measure, chart; returns the CSV rows, the bias check of trihex (a) and (b)
-    per map and configuration (z of the mean of ``bias_renders`` 16-spp renders) and the
-    chi^2 test of (b)'s light pool per map (64 samples x ``chi2_sets`` sets; 0 = none)."""
+    per map, configuration and spp of ``bias_spps`` (z of the mean of ``bias_renders``
+    renders with distinct render seeds) and the chi^2 test of (b)'s light pool per map
+    (64 samples x ``chi2_sets`` sets; 0 = none)."""
     import mitsuba as mi
     paths = {m: map_path(m) for m in maps}
     if mi.variant() is None:
@@ -130,9 +131,10 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                 for obj in objects:
                     for strat in strategies:
                         params = {"envmap": str(paths[m]), **STRATEGIES[strat]}
-                        bias[f"{sampler}|{m}/{obj}/{strat}"] = bias_check(
-                            out, OBJECTS[obj], res, renders=bias_renders, sampler=sampler,
-                            progress=False, params=params)
+                        for spp in bias_spps:
+                            bias[f"{sampler}|{m}/{obj}/{strat}|{spp}"] = bias_check(
+                                out, OBJECTS[obj], res, renders=bias_renders, spp=spp,
+                                sampler=sampler, progress=False, params=params)
     chi2 = {}
     if rd.ADAPTIVE_LIGHT in samplers and chi2_sets > 0:
         for m in maps:

@@ -139,18 +139,13 @@ def bias_check(out: Path, scene_name: str, res: int, renders: int = 16, spp: int
 
     ``z_image``: image-mean difference over its standard error (from the renders' spread);
     ``frac_pixels_3sigma``: share of pixel channels with |z| > 3 (0.27 % when unbiased
-    and Gaussian). Method (b) (``trihex_envmap``) draws a new light pool per render
-    (``light_seed``), so the renders are independent replicates of the whole estimator:
-    with one fixed pool every render shares that pool's own error.
+    and Gaussian). One scene, as a user loads it (for ``trihex_envmap``: one light pool
+    with default properties), rendered with distinct render seeds.
     """
     ref = reference(out, scene_name, res, progress=False, params=params)
-    fresh = sampler.partition(":")[0] == rd.ADAPTIVE_LIGHT
-    scene = None if fresh else rd.load_scene(scene_name, sampler, spp, res, **(params or {}))
+    scene = rd.load_scene(scene_name, sampler, spp, res, **(params or {}))
     imgs = []
     for k in tqdm(range(renders), desc=f"bias {scene_name}", disable=not progress, leave=False):
-        if fresh:
-            scene = rd.load_scene(scene_name, sampler, spp, res, light_seed=1 + k,
-                                  **(params or {}))
         imgs.append(rd.render(scene, spp, seed=(1 << 31) + SEED_STRIDE * k)[0])
     imgs = np.stack(imgs)
     means = imgs.mean(axis=(1, 2, 3))
