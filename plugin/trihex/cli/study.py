@@ -134,6 +134,9 @@ def _add_envmap(studies):
     q.add_argument("--chi2-sets", type=non_negative_int, default=4096,
                    help="light-pool sets (64 samples each) of the chi^2 test of trihex_envmap "
                    "per map (default 4096; 0 = off)")
+    q.add_argument("--bias-spp", type=int_list, default=[16],
+                   help="spp of the bias checks, each with --bias-renders renders of distinct "
+                   "render seeds (default 16)")
     q.set_defaults(func=_run_envmap)
     return q
 
@@ -149,7 +152,7 @@ def _run_envmap(args) -> None:
     rows, bias, chi2 = envmap_study(out, maps=maps, spps=args.spp, seeds=args.seeds,
                                     res=args.res, samplers=samplers,
                                     bias_renders=args.bias_renders, chi2_sets=args.chi2_sets,
-                                    progress=not args.quiet)
+                                    bias_spps=tuple(args.bias_spp), progress=not args.quiet)
     summ = summarize([dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])
     _print_render_summary(summ, bias, "map/object/strategy", 28)
     for m, c in chi2.items():
