@@ -16,7 +16,7 @@ def add_study(sub) -> None:
                        "'trihex study STUDY --help' lists a study's options.")
     studies = p.add_subparsers(dest="study", metavar="STUDY", required=True,
                                parser_class=type(p))
-    for add in (_add_uniform, _add_integration, _add_pixel, _add_envmap, _add_lightsets,
+    for add in (_add_uniform, _add_integration, _add_adaptive, _add_pixel, _add_envmap, _add_lightsets,
                 _add_targets):
         q = add(studies)
         q.add_argument("--out", default=_OUT, help=f"output directory (default {_OUT})")
@@ -74,6 +74,36 @@ def _run_integration(args) -> None:
     for (sampler, family), slope in slopes.items():
         print(f"{sampler:<22} {family:<12} slope {slope:6.2f}")
     print(f"wrote {out / 'integration_error.png'} and .csv")
+
+
+def _add_adaptive(studies):
+    q = studies.add_parser("adaptive", help="counts and density match of adaptive sampling",
+                           description="trihex.sample(n, density=...) on the quadratic ramp x^2 "
+                           "(a callable) and an environment map's luminance x sin(theta): mean "
+                           "count against n over seeds, binned counts against the density "
+                           "(pooled over seeds), and a figure of one realization of each.")
+    q.add_argument("--map", default="sunset",
+                   help="map of scenes/envmaps or an .exr path (default sunset)")
+    q.add_argument("--seeds", type=positive_int, default=20,
+                   help="seeds of the ramp (the map uses half as many; default 20)")
+    q.set_defaults(func=_run_adaptive)
+    return q
+
+
+def _run_adaptive(args) -> None:
+    from trihex.studies.envmap import map_path
+    path = map_path(args.map)
+    out = output_dir(args.out)
+    from trihex.studies.adaptive import adaptive_study
+    rows = adaptive_study(out, path, seeds_ramp=args.seeds, seeds_sky=max(1, args.seeds // 2),
+                          progress=not args.quiet)
+    print(f"{'density':<26} {'n':>7} {'seeds':>5} {'mean count':>11} {'bins':>6} "
+          f"{'mean |dev|':>10} {'max |dev|':>9} {'Poisson':>8}")
+    for r in rows:
+        print(f"{r['density']:<26} {r['expected']:>7} {r['seeds']:>5} {r['mean_count']:>11.1f} "
+              f"{r['bins']:>6} {r['mean_abs_dev']:>10.4f} {r['max_abs_dev']:>9.4f} "
+              f"{r['poisson']:>8.4f}")
+    print(f"wrote {out / 'adaptive.png'} and .csv")
 
 
 # ---------------------------------------------------------------------------- renders
