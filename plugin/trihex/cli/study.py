@@ -16,8 +16,8 @@ def add_study(sub) -> None:
                        "'trihex study STUDY --help' lists a study's options.")
     studies = p.add_subparsers(dest="study", metavar="STUDY", required=True,
                                parser_class=type(p))
-    for add in (_add_uniform, _add_integration, _add_adaptive, _add_pixel, _add_envmap, _add_lightsets,
-                _add_targets):
+    for add in (_add_uniform, _add_integration, _add_adaptive, _add_pixel, _add_envmap,
+                _add_lightsets, _add_targets):
         q = add(studies)
         q.add_argument("--out", default=_OUT, help=f"output directory (default {_OUT})")
         q.add_argument("--quiet", action="store_true", help="no progress bar")
