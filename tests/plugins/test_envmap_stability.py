@@ -119,7 +119,7 @@ def test06_tiny_envmap_study(tmp_path):
     assert len(rows) == 3 * 2 * 2 and all(float(r["mse"]) > 0 for r in rows)
     summary = json.loads((out / "envmap_summary.json").read_text())
     assert summary["maps"]["studio"]["tiny_negative_texels"] == 3
-    assert set(summary["bias"]) == {f"{m}|studio/{o}/{s}" for m in ("trihex", "trihex_envmap")
+    assert set(summary["bias"]) == {f"{m}|studio/{o}/{s}|16" for m in ("trihex", "trihex_envmap")
                                     for o in ("diffuse", "glossy") for s in ("emitter", "mis")}
     assert (out / "envmap_study.png").stat().st_size > 10_000
     assert summary["chi2"]["studio"]["passed"] and summary["chi2"]["studio"]["sets"] == 256

@@ -6,7 +6,9 @@ import pytest
 mi = pytest.importorskip("mitsuba")
 import drjit as dr  # noqa: E402
 
-from trihex.plugins.sampler import register  # noqa: E402
+from trihex.plugins.filmsize import find_film  # noqa: E402
+from trihex.plugins.registry import PluginError  # noqa: E402
+from trihex.plugins.sampler import register, samples_per_wavefront  # noqa: E402
 
 from helpers import VARIANTS, llvm_only  # noqa: E402
 
@@ -92,7 +94,7 @@ def test03_marginally_uniform():
 
 def test04_clone_reproduces(variant):
     spp = 4
-    s = mi.load_dict({"type": "trihex", "sample_count": spp})
+    s = mi.load_dict({"type": "trihex", "sample_count": spp, "film_width": 4, "film_height": 4})
     jit = dr.is_jit_v(mi.Float)
     s.seed(7, 16 * spp) if jit else s.seed(7)
     s.next_2d()
@@ -154,8 +156,222 @@ def test06_renders(variant, integrator):
     ({"sample_count": 4, "table": "no_such_table"}, "table"),
     ({"sample_count": 4, "colour": 3}, "unknown property 'colour'"),
     ({"sample_count": 4, "sets": 0}, "sets"),
+    ({"sets": 2 ** 40}, "property 'sets' must be in [1, 16384]"),
+    ({"sets": "many"}, "property 'sets' must be an integer"),
+    ({"sample_count": 2 ** 31}, "property 'sample_count' must be in [1, 1048576]"),
+    ({"sample_count": "x"}, "property 'sample_count' must be an integer"),
+    ({"seed": -1}, "property 'seed'"),
+    ({"projections": "grid"}, "property 'projections' must be one of"),
+    ({"film_width": 32}, "'film_width' and 'film_height' go together"),
+    ({"film_width": 0, "film_height": 4}, "property 'film_width' must be >= 1"),
 ])
 def test07_bad_properties(variant, props, message):
+    """Every bad property fails at once, the last line naming the property and the limit."""
     with pytest.raises(Exception) as exc:
         mi.load_dict({"type": "trihex", **props})
-    assert "trihex" in str(exc.value) and message in str(exc.value)
+    last = str(exc.value).splitlines()[-1]
+    assert "[trihex sampler]" in last and message in last, str(exc.value)
+
+
+def test08_sample_count_limit_in_set_sample_count(variant):
+    s = mi.load_dict({"type": "trihex"})
+    with pytest.raises(PluginError, match=r"'sample_count' must be in \[1, 1048576\]"):
+        s.set_sample_count(2 ** 21)
+    assert s.sample_count() == 4
+
+
+@llvm_only
+def test09_unseeded_jit_sampler_refuses_to_draw():
+    mi.set_variant("llvm_ad_rgb")
+    register()
+    with pytest.raises(PluginError, match="seed"):
+        mi.load_dict({"type": "trihex"}).next_2d()
+
+
+def test10_str_shows_real_set_count_before_seeding(variant):
+    with pytest.warns(UserWarning, match="adjusted to 64"):
+        s = mi.load_dict({"type": "trihex", "sample_count": 2 ** 16})
+    assert "sets=64" in str(s) and "film=" not in str(s)
+    s = mi.load_dict({"type": "trihex", "film_width": 8, "film_height": 2})
+    assert "film=8x2" in str(s)
+
+
+# -- passes (samples_per_pass) ---------------------------------------------------------
+
+@pytest.mark.parametrize("wavefront,spp,film,spw", [
+    (1, 16, None, 1), (1, 16, (32, 32), 1),            # mi.render's re-seed with one lane
+    (8, 16, None, 8), (64, 16, None, 16),              # one pixel per wavefront / spp lanes
+    (1024 * 4, 16, (32, 32), 4), (1024 * 16, 16, (32, 32), 16)])
+def test11_samples_per_wavefront(wavefront, spp, film, spw):
+    assert samples_per_wavefront(wavefront, spp, film) == spw
+
+
+@pytest.mark.parametrize("wavefront,spp,film,message", [
+    (100, 16, (4, 4), "not a multiple of the 4x4 film's 16 pixels"),
+    (48, 16, (4, 4), "sample_count = 16 is not a multiple of the 3 samples"),
+    (16 * 32, 16, (4, 4), "sample_count = 16 is not a multiple of the 32 samples"),
+    (40, 16, None, "not a multiple of sample_count = 16 and the film is unknown"),
+    (6, 16, None, "sample_count = 16 is not a multiple of the 6 samples")])
+def test12_unsupported_layouts_refused(wavefront, spp, film, message):
+    with pytest.raises(PluginError, match=r"^\[trihex sampler\] ") as exc:
+        samples_per_wavefront(wavefront, spp, film)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def _passes(sampler, pixels: int, spp: int, spw: int, dims: int = 3) -> np.ndarray:
+    """(pixels, spp, dims, 3) next_2d and next_1d values drawn in spp/spw passes of spw lanes
+    per pixel, reassembled by sample index."""
+    sampler.seed(5, pixels * spw)
+    out = np.zeros((pixels, spp, dims, 3))
+    for p in range(spp // spw):
+        vals = [np.column_stack([np.array(sampler.next_2d()).T, np.array(sampler.next_1d())])
+                for _ in range(dims)]
+        out[:, p * spw:(p + 1) * spw] = np.stack(vals, axis=1).reshape(pixels, spw, dims, 3)
+        sampler.advance()
+    return out
+
+
+@llvm_only
+@pytest.mark.parametrize("slots", ["", "1"])
+def test13_passes_visit_the_single_pass_samples(slots):
+    """With the film known, spp/spw passes give every pixel exactly the samples of one pass."""
+    mi.set_variant("llvm_ad_rgb")
+    register()
+    spp, props = 16, {"film_width": 4, "film_height": 2, "emitter_slots": slots}
+    s = mi.load_dict({"type": "trihex", "sample_count": spp, **props})
+    whole = _passes(s, 8, spp, spp)
+    for spw in (1, 4, 8):
+        assert np.array_equal(_passes(s, 8, spp, spw), whole), spw
+    assert "samples_per_wavefront=8" in str(s)
+
+
+@llvm_only
+def test14_scalar_matches_one_lane_jit():
+    """The scalar path (seed per pixel, advance per sample) is the JIT one-lane path."""
+    vals = {}
+    for v in ("scalar_rgb", "llvm_ad_rgb"):
+        mi.set_variant(v)
+        register()
+        s = mi.load_dict({"type": "trihex", "sample_count": 4})
+        s.seed(3, 1) if v != "scalar_rgb" else s.seed(3)
+        rows = []
+        for _ in range(9):                                  # past one full set
+            rows.append([*np.ravel(s.next_2d()), *np.ravel(s.next_1d()), *np.ravel(s.next_2d())])
+            s.advance()
+        vals[v] = np.array(rows, dtype=np.float64)
+    assert np.allclose(vals["scalar_rgb"], vals["llvm_ad_rgb"], atol=1e-6)
+    assert len({tuple(r) for r in vals["scalar_rgb"]}) == 9
+
+
+def _cornell(spp: int, samples_per_pass: int | None = None, res: int = 32, **props) -> dict:
+    d = mi.cornell_box()
+    d["sensor"]["film"].update(width=res, height=res, rfilter={"type": "box"})
+    d["sensor"]["sampler"] = {"type": "trihex", "sample_count": spp, **props}
+    if samples_per_pass:
+        d["integrator"]["samples_per_pass"] = samples_per_pass
+    return d
+
+
+@pytest.fixture
+def quiet():
+    """llvm_ad_rgb with Mitsuba's warnings ('samples_per_pass' is deprecated) muted."""
+    mi.set_variant("llvm_ad_rgb")
+    register()
+    level = mi.log_level()
+    mi.set_log_level(mi.LogLevel.Error)
+    yield
+    mi.set_log_level(level)
+
+
+@llvm_only
+def test15_samples_per_pass_renders_like_one_pass(quiet):
+    """Cornell box 32x32, 16 spp, box filter: samples_per_pass=4 gives the single-pass image
+    (the old lane mapping assigned samples to the wrong pixels: 4x the MSE)."""
+    d = _cornell(1024)
+    d["sensor"]["sampler"] = {"type": "independent", "sample_count": 1024}
+    ref = np.array(mi.render(mi.load_dict(d), seed=99))
+    one = mi.load_dict(_cornell(16))
+    img_one = np.array(mi.render(one, seed=0))
+    four = mi.load_dict(_cornell(16, samples_per_pass=4))
+    img_four = np.array(mi.render(four, seed=0))
+    mse_one, mse_four = ((img_one - ref) ** 2).mean(), ((img_four - ref) ** 2).mean()
+    print(f"MSE vs 1024 spp reference: single pass {mse_one:.6g}, samples_per_pass=4 "
+          f"{mse_four:.6g} (ratio {mse_four / mse_one:.4f})")
+    assert mse_four <= 1.2 * mse_one
+    assert np.abs(img_four - img_one).max() < 1e-4
+    assert "film=32x32, samples_per_wavefront=4" in str(four.sensors()[0].sampler())
+
+
+@llvm_only
+def test16_samples_per_pass_with_sample_border(quiet):
+    """Gaussian filter with sample_border: the grid is the crop plus twice the filter border."""
+    def scene(samples_per_pass=None):
+        d = _cornell(16, samples_per_pass, res=12)
+        d["sensor"]["film"].update(rfilter={"type": "gaussian"}, sample_border=True)
+        return mi.load_dict(d)
+    one = np.array(mi.render(scene(), seed=1))
+    sc = scene(8)
+    two = np.array(mi.render(sc, seed=1))
+    assert np.abs(two - one).max() < 1e-4
+    assert "film=16x16, samples_per_wavefront=8" in str(sc.sensors()[0].sampler())
+
+
+@llvm_only
+def test17_ptracer_samples_the_full_film(quiet):
+    """An adjoint integrator (ptracer) seeds the full film size, not the crop."""
+    def render(samples_per_pass=None):
+        d = _cornell(4, samples_per_pass, res=16)
+        d["sensor"]["film"].update(crop_width=8, crop_height=8)
+        d["integrator"]["type"] = "ptracer"
+        sc = mi.load_dict(d)
+        return np.array(mi.render(sc, seed=2)), str(sc.sensors()[0].sampler())
+    (one, _), (two, text) = render(), render(2)
+    assert np.abs(two - one).max() < 1e-4
+    assert "film=16x16, samples_per_wavefront=2" in text
+
+
+def _render_blind(d: dict, spp: int):
+    """integrator.render with the sensor given by index: no Python frame holds the scene or
+    the sensor, so the sampler cannot find its film."""
+    return mi.load_dict(d["integrator"]).render(mi.load_dict(d), 0, 0, spp)
+
+
+@llvm_only
+def test18_multi_pass_without_film_refused(quiet):
+    with pytest.raises(PluginError, match="samples_per_pass.*'film_width' and 'film_height'"):
+        _render_blind(_cornell(16, samples_per_pass=4, res=8), 16)
+    ref = np.array(mi.render(mi.load_dict(_cornell(16, res=8)), seed=0))
+    fixed = np.array(_render_blind(_cornell(16, 4, res=8, film_width=8, film_height=8), 16))
+    assert np.abs(fixed - ref).max() < 1e-4
+    single = np.array(_render_blind(_cornell(16, res=8), 16))     # one pass needs no film
+    assert np.abs(single - ref).max() < 1e-4
+
+
+@llvm_only
+def test19_wrong_wavefront_for_the_found_film_refused():
+    mi.set_variant("llvm_ad_rgb")
+    register()
+    sensor = mi.load_dict(_cornell(16, res=8)).sensors()[0]
+    with pytest.raises(PluginError, match="not a multiple of the 8x8 film's 64 pixels"):
+        sensor.sampler().seed(0, 100)
+
+
+def test20_find_film(variant):
+    """The sensor's sample grid from a frame holding the scene or the sensor; identity only."""
+    d = {"type": "scene", "sensor": {
+        "type": "perspective", "sampler": {"type": "trihex"},
+        "film": {"type": "hdrfilm", "width": 40, "height": 30, "crop_width": 20,
+                 "crop_height": 10, "rfilter": {"type": "gaussian"}, "sample_border": True}}}
+    scene = mi.load_dict(d)
+    sampler = scene.sensors()[0].sampler()
+    assert sampler is scene.sensors()[0].sampler()     # nanobind: the same Python object
+    assert find_film(sampler) == (24, 14)              # crop + 2 * gaussian border (2)
+    del scene
+    assert find_film(sampler) is None                  # no frame holds the scene now
+    sensor = mi.load_dict(d["sensor"])
+    sampler = sensor.sampler()
+    assert find_film(sampler) == (24, 14)
+    ptracer = mi.load_dict({"type": "ptracer"})        # a local adjoint integrator:
+    assert isinstance(ptracer, mi.AdjointIntegrator)
+    assert find_film(sampler) == (40, 30)              # the full film
+    assert find_film(mi.load_dict({"type": "trihex"})) is None
