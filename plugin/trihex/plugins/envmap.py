@@ -90,6 +90,7 @@ _MAX_POOL_POINTS = 1 << 23          # cap on sets * sample_count
 _PROPS = ("filename", "bitmap", "scale", "to_world", "mis_compensation", "sample_count", "sets",
           "seed", "table", "count")
 _SHIFT_KEY = 0x7E15                 # TEA key of the per-pixel shift
+_EDGE = 2.0e-6                      # margin of drawn points from cell edges, in (s, t)
 
 
 def _error(message: str) -> PluginError:
@@ -233,10 +234,14 @@ def make_emitter_class(mi, dr):
                                  <= u.x) - 1
             ca = dr.gather(mi.Float, ccdf, base + c, active)
             cb = dr.gather(mi.Float, ccdf, base + c + 1, active)
-            ft = dr.clip((u.y - a) / dr.maximum(b - a, 1e-30), 0, 1)
-            fs = dr.clip((u.x - ca) / dr.maximum(cb - ca, 1e-30), 0, 1)
-            return mi.Point2f(dr.minimum((mi.Float(c) + fs) / self.C, below_one),
-                              dr.minimum((mi.Float(r) + ft) / self.R, below_one))
+            # inside the cell by a margin of _EDGE, so that the direction maps back to this
+            # cell (float32 trigonometry moves s, t by ~1e-7): its density is the pdf
+            ms, mt = _EDGE * self.C, _EDGE * self.R
+            ft = dr.clip((u.y - a) / dr.maximum(b - a, 1e-30), mt, 1 - mt)
+            fs = dr.clip((u.x - ca) / dr.maximum(cb - ca, 1e-30), ms, 1 - ms)
+            st = mi.Point2f(dr.minimum((mi.Float(c) + fs) / self.C, below_one),
+                            dr.minimum((mi.Float(r) + ft) / self.R, below_one))
+            return st, r * self.C + c
 
         def _pdf_st(self, st, active):
             """Solid-angle pdf p(s, t) / 4 pi."""
@@ -274,15 +279,17 @@ def make_emitter_class(mi, dr):
             u = u + shift
             u = mi.Point2f(dr.select(u.x >= 1, u.x - 1, u.x), dr.select(u.y >= 1, u.y - 1, u.y))
             live_map = active & ~mi.Bool(self.black)
-            st = self._warp(u, live_map)
+            st, cell = self._warp(u, live_map)
             d = self._direction(st)
             ds = dr.zeros(mi.DirectionSample3f)
             ds.p = it.p + d * FAR
             ds.n = -d
             ds.uv = mi.Point2f(st.x, dr.safe_acos(1 - 2 * st.y) * (1 / dr.pi))
             ds.time = it.time
-            # the pdf of the direction itself, exactly what pdf_direction returns for it
-            ds.pdf = self._pdf_direction(d, valid)
+            # the density of the cell the point was drawn in (pdf_direction finds the same
+            # cell from the direction, the margin of _warp keeps rounding from crossing it)
+            ds.pdf = dr.select(valid, dr.gather(mi.Float, self.density, cell, valid)
+                               * (0.25 / dr.pi), 0.0)
             ds.delta = mi.Bool(False)
             ds.d = d
             ds.dist = mi.Float(FAR)
