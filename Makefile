@@ -48,6 +48,8 @@ demo: setup
 bench: setup
 	$(WITH_LLVM) $(BIN)/trihex bench --render --density scenes/envmaps/sunset.exr \
 	  --tables blue-type,step,ramp,blue
+	$(WITH_LLVM) $(BIN)/python -m trihex.studies.bench --process --pairs 5 --spp 16,64,256 \
+	  --density scenes/envmaps/sunset.exr --chart results/bench/throughput.png
 
 clean:
 	rm -rf results .pytest_cache

@@ -32,6 +32,11 @@ def toroidal_energy(points: np.ndarray, k_max: int) -> np.ndarray:
     return (s * w).sum(axis=(1, 2)) / points.shape[1] ** 2
 
 
+#: Version of the bank's content for a configuration (part of the cache key): bump it
+#: whenever the sets a configuration gives change.
+BANK_VERSION = 1
+
+
 @lru_cache(maxsize=8)
 def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "stratified"
                ) -> np.ndarray:
@@ -43,15 +48,38 @@ def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "s
     The sampler wraps every set around the unit torus (Cranley-Patterson shift), where
     the cut edges of a planar patch meet: of ``candidates(spp)`` x sets placements, the
     sets with the lowest toroidal edge energy are kept.
+
+    Banks are cached in the process and on disk (``trihex.tablefile.cache_dir``), keyed by
+    the table's checksum, the arguments and :data:`BANK_VERSION`.
     """
     from trihex.runtime.lut import load_lut
-    from trihex.runtime.uniform import sample_uniform
+    from trihex.tablefile import cache_load, cache_store
     lut = load_lut(table)
+    key = {"table_checksum": lut.meta.get("checksum"),
+           "tiling_checksum": lut.tiling.meta.get("checksum"),
+           "spp": int(spp), "sets": int(sets), "seed": int(seed),
+           "projections": str(projections), "bank_version": BANK_VERSION}
+    out = cache_load("bank", key)
+    if out is not None and out.shape == (sets, spp, 2) and out.dtype == np.float32:
+        out.setflags(write=False)
+        return out
+    out = build_bank(lut, spp, sets, seed, projections)
+    cache_store("bank", key, out)
+    out.setflags(write=False)
+    return out
+
+
+def build_bank(lut, spp: int, sets: int, seed: int, projections: str = "stratified"
+               ) -> np.ndarray:
+    """The bank of :func:`point_bank`, built (no cache): all candidate placements are
+    sampled together (``sample_uniform_sets``, in blocks of about 2^18 points)."""
+    from trihex.runtime.uniform import sample_uniform_sets
     ss = np.random.SeedSequence([seed, spp, 0x7A1E])
     factor = candidates(spp)
-    cand = np.empty((sets * factor, spp, 2), np.float64)
-    for i, child in enumerate(ss.spawn(sets * factor)):
-        cand[i] = sample_uniform(spp, lut, seed=np.random.default_rng(child))
+    children = ss.spawn(sets * factor)
+    block = max(1, (1 << 18) // spp)
+    cand = np.concatenate([sample_uniform_sets(spp, lut, children[i:i + block])
+                           for i in range(0, len(children), block)])
     if projections == "stratified":
         cand = latinize(cand)
     if factor > 1:

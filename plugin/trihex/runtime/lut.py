@@ -5,6 +5,12 @@ i and rank column r (the parent keeps children 0..r), a Cartesian displacement i
 child-level lattice units from the child's limit centroid (entries with i > r unused).
 ``key_of_state`` maps each key the runtime propagates to its row: tile types for a
 type-keyed table, structural states (with ``state_trans``) for state-keyed ones.
+
+Tables come through the cache (``trihex.tablefile.load_table_mapped``): once verified, a
+table's members are memory-mapped, and a state-keyed table keeps its offsets packed
+(float16, slot <= column): samplers gather the entries they read
+(:meth:`Lut.positions`, :meth:`Lut.lookup`), and the unpacked complex ``offsets``
+(K x 37 x 36 x 16 bytes, 136 MB for the default table) is built only when asked for.
 """
 from __future__ import annotations
 
@@ -14,7 +20,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from trihex.tablefile import TableError, load_table, table_array
+from trihex.tablefile import (TableError, cache_load, cache_store, load_table_mapped,
+                              table_array)
 from trihex.runtime.tiling import Tiling, load_tiling
 from trihex.resources import resolve_table
 
@@ -26,7 +33,11 @@ _FIX = "rebuild it with 'trihex build lut'"
 
 @dataclass(frozen=True)
 class Lut:
-    """Offsets and (optionally) the structural-state automaton they are keyed by."""
+    """Offsets and (optionally) the structural-state automaton they are keyed by.
+
+    ``offsets=None`` with ``packed`` given: ``offsets`` is unpacked from ``packed`` on first
+    access (samplers read ``packed`` directly).
+    """
     offsets: np.ndarray                 # (K, 37, 36) complex128
     key_of_state: np.ndarray            # (R,) row of each propagated key
     state_trans: np.ndarray | None      # (R, 37) or None (keys are tile types)
@@ -34,6 +45,25 @@ class Lut:
     tiling: Tiling
     meta: dict
     row_type: np.ndarray | None = None  # (K,) tile type of each row, when known
+    packed: np.ndarray | None = None    # (K, 666, 2) float16 entries slot <= column
+
+    def __post_init__(self):
+        if self.offsets is None:
+            if self.packed is None or self.row_type is None:
+                raise ValueError("a Lut needs offsets, or packed offsets and row types")
+            object.__delattr__(self, "offsets")          # built by __getattr__ when read
+
+    def __getattr__(self, name):
+        if name == "offsets":
+            off = _complex(unpack_offsets(self.packed))
+            object.__setattr__(self, "offsets", off)
+            return off
+        raise AttributeError(f"'Lut' object has no attribute '{name}'")
+
+    @property
+    def _lazy(self) -> bool:
+        """Offsets still packed: read entries from ``packed``."""
+        return "offsets" not in self.__dict__
 
     def position_table(self, rules) -> tuple[np.ndarray, bool]:
         """(table (K, 36, 36) complex per (row, column, slot <= 35), folded).
@@ -44,6 +74,14 @@ class Lut:
         per parent); otherwise the caller adds them per type.
         """
         cache = self.__dict__.setdefault("_cache", {})
+        if "table" not in cache and self._lazy:      # from the packed entries, row by row
+            by_col = np.zeros((len(self.packed), COLUMNS, COLUMNS), np.complex128)
+            start = 0
+            for r in range(COLUMNS):
+                by_col[:, r, :r + 1] = _complex(self.packed[:, start:start + r + 1])
+                start += r + 1
+            by_col += rules.child_position[self.row_type][:, None, :COLUMNS]
+            cache["table"], cache["folded"] = by_col, True
         if "table" not in cache:
             by_col = np.ascontiguousarray(self.offsets[:, :COLUMNS, :].transpose(0, 2, 1))
             row_type = self.row_type
@@ -58,6 +96,32 @@ class Lut:
             cache["table"] = by_col
         return cache["table"], cache["folded"]
 
+    def positions(self, rules, rows: np.ndarray, column: np.ndarray, types: np.ndarray
+                  ) -> np.ndarray:
+        """(P, 36) complex child positions + offsets (child-level units, relative to the
+        parent's alpha * anchor) of parents of tile types ``types`` with offset rows
+        ``rows``, read in column ``column``, slots 0..35. A fresh array."""
+        cache = self.__dict__.setdefault("_cache", {})
+        if self._lazy and "table" not in cache and len(rows) * 4 > len(self.packed) * COLUMNS:
+            self.position_table(rules)   # large calls touch most rows: one gather is faster
+        if self._lazy and "table" not in cache:
+            slots = np.arange(COLUMNS)
+            valid = slots <= column[:, None]
+            idx = (rows * PACKED + column * (column + 1) // 2)[:, None] + slots
+            idx[~valid] = 0
+            off = self.packed.reshape(-1, 2)[idx].astype(np.float64)     # (P, 36, 2)
+            off[~valid] = 0.0
+            cp = rules.child_position[self.row_type[rows], :COLUMNS]
+            zz = np.empty(cp.shape, np.complex128)
+            np.add(off[..., 0], cp.real, out=zz.real)
+            np.add(off[..., 1], cp.imag, out=zz.imag)
+            return zz
+        table, folded = self.position_table(rules)
+        zz = table[rows, column]
+        if not folded:
+            zz += rules.child_position[types, :COLUMNS]
+        return zz
+
     @property
     def fixed_orientation(self) -> bool:
         """Anisotropic tables: offsets hold in the lattice frame, so no random rotation."""
@@ -65,6 +129,16 @@ class Lut:
 
     def lookup(self, parent_key: np.ndarray, slot: np.ndarray, column: np.ndarray) -> np.ndarray:
         """Complex offsets (child-level units) for children of parents with these keys."""
+        if self._lazy:
+            column = np.asarray(column)
+            slot = np.asarray(slot)
+            idx = self.key_of_state[parent_key] * PACKED + column * (column + 1) // 2 + slot
+            valid = slot <= column
+            off = self.packed.reshape(-1, 2)[np.where(valid, idx, 0)].astype(np.float64)
+            off[~valid] = 0.0
+            out = np.empty(off.shape[:-1], np.complex128)
+            out.real, out.imag = off[..., 0], off[..., 1]
+            return out
         flat = self.key_of_state[parent_key] * (37 * COLUMNS)
         flat += slot * COLUMNS
         flat += column
@@ -89,52 +163,79 @@ def unpack_offsets(packed: np.ndarray) -> np.ndarray:
     return out
 
 
-def _offsets(path: str, arrays: dict[str, np.ndarray], rows: int | str) -> np.ndarray:
-    """Complex offsets (K, 37, 36) of a LUT table, from ``offsets`` or ``offsets_packed``.
+def _complex(off: np.ndarray) -> np.ndarray:
+    off = off.astype(np.float64)
+    return off[..., 0] + 1j * off[..., 1]
+
+
+def _offsets(path: str, arrays: dict[str, np.ndarray], rows: int | str, values: bool = True
+             ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(complex offsets (K, 37, 36), None) of a LUT table from ``offsets``, or (None, packed
+    (K, 666, 2)) from ``offsets_packed``.
 
     ``rows`` is the row count (the tiling's type count) or, when free, its name.
     """
     what = "tile types" if isinstance(rows, int) else rows
     if "offsets_packed" in arrays:              # state-keyed tables store slot <= r only
-        off = unpack_offsets(table_array(path, arrays, "offsets_packed", (rows, PACKED, 2), "f",
-                                         _FIX, layout=f"{what} x entries slot <= column x 2"))
-    else:
-        off = table_array(path, arrays, "offsets", (rows, SLOTS, COLUMNS, 2), "f", _FIX,
-                          layout=f"{what} x slots x columns x 2")
-    off = off.astype(np.float64)
-    return off[..., 0] + 1j * off[..., 1]
+        return None, table_array(path, arrays, "offsets_packed", (rows, PACKED, 2), "f", _FIX,
+                                 layout=f"{what} x entries slot <= column x 2", values=values)
+    off = table_array(path, arrays, "offsets", (rows, SLOTS, COLUMNS, 2), "f", _FIX,
+                      layout=f"{what} x slots x columns x 2", values=values)
+    return _complex(off), None
 
 
-def _state_arrays(path: str, arrays: dict[str, np.ndarray], rows: int, n_types: int
+def _state_arrays(path: str, arrays: dict[str, np.ndarray], rows: int, n_types: int,
+                  values: bool = True
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(key_of_state, state_trans, root_state, row_type) of a state-keyed table, checked."""
-    key = table_array(path, arrays, "key_of_state", ("states",), "i", _FIX, below=rows)
+    key = table_array(path, arrays, "key_of_state", ("states",), "i", _FIX, below=rows,
+                      values=values)
     n_states = len(key)
-    trans = table_array(path, arrays, "state_trans", (n_states, SLOTS), "i", _FIX, below=n_states)
-    root = table_array(path, arrays, "root_state", ("roots",), "i", _FIX, below=n_states)
-    state_type = table_array(path, arrays, "state_type", (n_states,), "i", _FIX, below=n_types)
+    trans = table_array(path, arrays, "state_trans", (n_states, SLOTS), "i", _FIX,
+                        below=n_states, values=values)
+    root = table_array(path, arrays, "root_state", ("roots",), "i", _FIX, below=n_states,
+                       values=values)
+    state_type = table_array(path, arrays, "state_type", (n_states,), "i", _FIX, below=n_types,
+                             values=values)
     row_type = np.zeros(rows, np.int64)         # rows of state-keyed tables keep one type
     row_type[key] = state_type
-    return key.astype(np.int64), trans.astype(np.int32), root.astype(np.int64), row_type
+    key = key if key.dtype == np.int64 else key.astype(np.int64)
+    trans = trans if trans.dtype == np.int32 else trans.astype(np.int32)    # int32: 3 % faster
+    return key, trans, root.astype(np.int64), row_type
+
+
+#: Version of the checks a table passes at load (a cached "checked" mark names it).
+_CHECKS = 1
 
 
 @lru_cache(maxsize=8)
 def _load(path: str, mtime: float) -> Lut:
-    arrays, meta = load_table(path, kind="lut")
+    arrays, meta, cached = load_table_mapped(path, kind="lut")
     tiling = load_tiling(meta.get("tiling_table", None) and resolve_table(meta["tiling_table"]))
     if meta.get("tiling_checksum") != tiling.meta.get("checksum"):
         raise TableError(f"table file {path} was built for another tiling table "
                          f"(checksum {str(meta.get('tiling_checksum'))[:12]}); {_FIX}")
+    mark = {"table_checksum": meta.get("checksum"), "tiling_checksum": meta.get("tiling_checksum"),
+            "checks": _CHECKS}
+    # value checks read every element; a table whose members come from the cache was
+    # checked when they were stored (the mark), so only shapes and dtypes are checked then
+    values = not (cached and cache_load("lut-checked", mark) is not None)
     n_types = tiling.irregular.n_types
     if "state_trans" not in arrays:             # type-keyed: one row per tile type
-        offsets = _offsets(path, arrays, n_types)
-        key = table_array(path, arrays, "key_of_state", (n_types,), "i", _FIX, below=n_types)
-        return Lut(offsets=offsets, key_of_state=key.astype(np.int64), state_trans=None,
-                   root_state=None, tiling=tiling, meta=meta)
-    offsets = _offsets(path, arrays, "rows")
-    key, trans, root, row_type = _state_arrays(path, arrays, len(offsets), n_types)
-    return Lut(offsets=offsets, key_of_state=key, state_trans=trans,  # int32: 3 % faster
-               root_state=root, tiling=tiling, meta=meta, row_type=row_type)
+        offsets, _ = _offsets(path, arrays, n_types, values)
+        key = table_array(path, arrays, "key_of_state", (n_types,), "i", _FIX, below=n_types,
+                          values=values)
+        lut = Lut(offsets=offsets, key_of_state=key.astype(np.int64), state_trans=None,
+                  root_state=None, tiling=tiling, meta=meta)
+    else:
+        offsets, packed = _offsets(path, arrays, "rows", values)
+        rows = len(offsets if packed is None else packed)
+        key, trans, root, row_type = _state_arrays(path, arrays, rows, n_types, values)
+        lut = Lut(offsets=offsets, key_of_state=key, state_trans=trans, root_state=root,
+                  tiling=tiling, meta=meta, row_type=row_type, packed=packed)
+    if values:
+        cache_store("lut-checked", mark, np.zeros(0, np.uint8))
+    return lut
 
 
 def load_lut(table: str | os.PathLike | None = None) -> Lut:

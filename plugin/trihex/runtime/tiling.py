@@ -203,6 +203,45 @@ def descend(rules: RuleSet, placement: Placement, level: int | None = None,
     return Descent(anchors=anchors, types=types, states=states, slot=slot, parent_slot=pslot)
 
 
+def descend_many(rules: RuleSet, placements: list[Placement], level: int,
+                 trans: np.ndarray | None = None, root_states: np.ndarray | None = None
+                 ) -> tuple[Descent, np.ndarray]:
+    """:func:`descend` for many placements of one final level at once: (descent, owner).
+
+    ``owner`` (M,) gives each tile's placement; tiles are grouped by owner in placement
+    order and, within a placement, in :func:`descend`'s order, with the same floating-point
+    operations per element, so each group equals ``descend`` of its placement.
+    """
+    s = len(placements)
+    lev_l = placements[0].level
+    types = np.array([p.root_type for p in placements], dtype=np.int64)
+    anchors = hx.class_representatives()[rules.type_class[types]].astype(np.int64)
+    states = types.copy() if root_states is None else np.asarray(root_states, np.int64)
+    slot = pslot = np.zeros(s, dtype=np.int64)
+    owner = np.arange(s)
+    reach0 = TILE_REACH * np.array([abs(p.scale) for p in placements])
+    for lev in range(1, level + 1):
+        pslot = np.repeat(slot, hx.LAMBDA)
+        slot = np.tile(np.arange(hx.LAMBDA), len(types))
+        parent_states = np.repeat(states, hx.LAMBDA)
+        owner = np.repeat(owner, hx.LAMBDA)
+        anchors, types = rules.subdivide(anchors, types)
+        states = trans[parent_states, slot] if trans is not None else types
+        z = rules.centroids(anchors, types)
+        u = np.empty_like(z)
+        # per placement with a scalar factor, as descend does (numpy's complex product of
+        # two arrays rounds differently from array x scalar)
+        cut = np.searchsorted(owner, np.arange(s + 1))
+        for i, p in enumerate(placements):
+            if cut[i] < cut[i + 1]:
+                u[cut[i]:cut[i + 1]] = p.to_unit(z[cut[i]:cut[i + 1]], lev)
+        k = _in_window(u, (reach0 * 37.0 ** ((lev_l - lev) / 2))[owner])
+        anchors, types, states, slot, pslot, owner = (anchors[k], types[k], states[k], slot[k],
+                                                      pslot[k], owner[k])
+    return Descent(anchors=anchors, types=types, states=states, slot=slot,
+                   parent_slot=pslot), owner
+
+
 def tiles_in_window(rules: RuleSet, placement: Placement, level: int | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """All tiles of ``level`` (default: the placement's) whose region may meet the square."""

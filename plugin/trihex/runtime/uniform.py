@@ -20,7 +20,7 @@ import numpy as np
 
 from trihex.runtime import hexlattice as hx
 from trihex.runtime.lut import COLUMNS, Lut
-from trihex.runtime.tiling import Placement, descend, place
+from trihex.runtime.tiling import Placement, descend, descend_many, place
 
 #: Radius (unit-square units) the root's safe disc must reach: the square's circumradius.
 _NEED = np.sqrt(0.5) * 1.02
@@ -140,3 +140,124 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
         z[changed], inside[changed] = place_rows(changed, column[changed])
         thr = c_star
     return None
+
+
+def sample_uniform_sets(n: int, lut: Lut, seeds, c: float | None = UNIFORM_C) -> np.ndarray:
+    """``sample_uniform(n, lut, seed)`` for every seed of ``seeds``, as one (S, n, 2) array.
+
+    The same sets, bit for bit, as one call per seed (each seed's generator draws its
+    placements in the same order), but every step runs on all sets at once: the placements
+    of one attempt share their level and scale, so one descent and one selection (with
+    per-set thresholds) serve them all. Used for the sampler's bank of many small sets.
+    """
+    rules = lut.tiling.irregular
+    rngs = [np.random.default_rng(s) for s in seeds]
+    out = np.empty((len(rngs), n, 2), np.float64)
+    pending = np.arange(len(rngs))
+    target = float(n)
+    for _ in range(40):
+        if len(pending) == 0:
+            return out
+        level, cc, spacing = _levels(target, rules.root_radius, c)
+        pls = [place(rules, spacing, rngs[i], None, need=_NEED, level=level) for i in pending]
+        root_states = None
+        if lut.state_trans is not None:
+            roots = np.array([p.root_type for p in pls])
+            root_states = lut.root_state[np.searchsorted(rules.root_types, roots)]
+        pts, ok = _select_many(rules, lut, pls, level, cc, n, root_states)
+        out[pending[ok]] = pts
+        pending = pending[~ok]
+        target *= 1.25
+    raise RuntimeError(f"could not place {n} points")
+
+
+def _select_many(rules, lut: Lut, pls: list[Placement], level: int, c: float, n: int,
+                 root_states) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_select` for many placements: (points (S_ok, n, 2) of the sets that succeeded,
+    ok (S,) bool). Each set runs :func:`_select`'s iteration with its own threshold, in
+    lockstep with the others; the arithmetic per element is the same."""
+    s = len(pls)
+    d, owner = descend_many(rules, pls, level - 1, trans=lut.state_trans,
+                            root_states=root_states)
+    p_count = len(owner)
+    frac = d.slot / _LAM + d.parent_slot / _LAM ** 2                       # (P,)
+    rows = lut.key_of_state[d.states]
+    a = np.array([p.scale for p in pls], dtype=np.complex128)[owner]
+    za = hx.to_complex(hx.mul_alpha(d.anchors))
+    base = np.empty((p_count, 1), np.complex128)
+    cut = np.searchsorted(owner, np.arange(s + 1))
+    for i, p in enumerate(pls):                  # array x scalar per set, as in _select
+        base[cut[i]:cut[i + 1], 0] = p.scale * za[cut[i]:cut[i + 1]] + p.shift
+    slots = np.arange(COLUMNS)
+    cell = (owner[:, None] * COLUMNS + slots).ravel()                      # (set, slot) bins
+    pidx = np.arange(p_count)
+
+    def place_rows(r: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        zz = lut.positions(rules, rows[r], col, d.types[r])
+        zz *= a[r, None]
+        zz += base[r]
+        v = zz.view(np.float64)
+        ok = v >= 0
+        ok &= v < 1
+        ok = ok.reshape(zz.shape + (2,))
+        return zz, ok[..., 0] & ok[..., 1]
+
+    def columns(t: np.ndarray) -> np.ndarray:
+        return np.clip(np.ceil(t - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
+
+    thr = np.full(s, float(c))
+    column = columns(thr[owner])
+    z, inside = place_rows(pidx, column)
+    state = np.zeros(s, np.int8)                 # 0 running, 1 done, 2 failed
+    s0_done = np.zeros(s, np.int64)
+    chosen_mask = np.zeros(p_count, bool)
+    for _ in range(12):
+        run = state == 0
+        if not run.any():
+            break
+        s0 = np.minimum(np.floor(thr).astype(np.int64), COLUMNS - 1)
+        s0p = s0[owner]
+        counts = np.bincount(cell, weights=inside.ravel(), minlength=s * COLUMNS)
+        counts = counts.reshape(s, COLUMNS).astype(np.int64)             # inside per slot
+        before = np.cumsum(counts, axis=1)
+        fixed = np.where(s0 > 0, before[np.arange(s), np.maximum(s0 - 1, 0)], 0)
+        need = n - fixed
+        var_p = inside[pidx, s0p]
+        nvar = counts[np.arange(s), s0]
+        jump = run & ((need < 0) | (need > nvar))
+        sel = run & ~jump
+        new_thr = thr.copy()
+        if jump.any():
+            s_new = (before <= n).sum(axis=1)                # before = [0, cumsum] <= n, - 1
+            state[jump & (s_new >= COLUMNS)] = 2
+            jj = jump & (s_new < COLUMNS)
+            new_thr[jj] = s_new[jj] + 0.5
+        if sel.any():
+            vp = np.flatnonzero(var_p & sel[owner])
+            vp = vp[np.lexsort((frac[vp], owner[vp]))]                     # stable per set
+            grp = owner[vp]
+            start = np.searchsorted(grp, grp, side="left")
+            take = vp[(np.arange(len(vp)) - start) < need[grp]]
+            fmax = np.full(s, -np.inf)
+            np.maximum.at(fmax, owner[take], frac[take])
+            c_star = np.where(need > 0, s0 + fmax + 1e-12, s0.astype(np.float64))
+            new_thr[sel] = c_star[sel]
+        moving = (jump & (state == 0)) | sel
+        new_col = columns(new_thr[owner])
+        changed = (new_col != column) & moving[owner]
+        settled = sel & (np.bincount(owner, weights=changed, minlength=s) == 0)
+        if settled.any():
+            state[settled] = 1
+            s0_done[settled] = s0[settled]
+            chosen_mask[take[settled[owner[take]]]] = True
+        ch = np.flatnonzero(changed)
+        column[ch] = new_col[ch]
+        if len(ch):
+            z[ch], inside[ch] = place_rows(ch, column[ch])
+        thr = np.where(moving & ~settled, new_thr, thr)
+    ok = state == 1
+    s0p = s0_done[owner]
+    keep = inside & (slots < s0p[:, None])
+    keep[pidx, s0p] |= chosen_mask
+    keep &= ok[owner][:, None]
+    return z[keep].view(np.float64).reshape(-1, n, 2), ok

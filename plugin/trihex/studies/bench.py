@@ -109,3 +109,153 @@ def print_render_rows(rows: list[dict]) -> None:
         label = f"{r['scene']} {r['res']}^2 {r['spp']} spp"
         print(f"{label:<34} {r['sampler']:>13} {r['seconds']:>9.3f} {r['time_vs_independent']:>9.3f} "
               f"{r['load_seconds']:>7.2f}")
+
+
+# ------------------------------------------------------------------ whole-process render
+#: The whole-process render: a fresh Python loads the scene, renders it once and writes the
+#: EXR; run as ``python -c PROCESS_SCRIPT SCENE SAMPLER SPP RES OUT.exr``. trihex and
+#: multijitter run the same script (both register the trihex plugins).
+PROCESS_SCRIPT = r"""
+import sys
+import mitsuba as mi
+mi.set_variant("llvm_ad_rgb")
+import trihex
+trihex.register()
+scene_xml, sampler, spp, res, out = sys.argv[1:6]
+scene = mi.load_file(scene_xml, sampler=sampler, spp=int(spp), res=int(res))
+img = mi.render(scene, spp=int(spp))
+mi.util.write_bitmap(out, img)
+"""
+
+
+def _run_process(args: list[str], env: dict) -> tuple[float, float]:
+    """(wall seconds, peak RSS MiB) of one child process (getrusage of the waited child)."""
+    import os
+    import subprocess
+    import sys
+    t = time.perf_counter()
+    pid = subprocess.Popen([sys.executable, "-c", PROCESS_SCRIPT, *args], env=env,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE).pid
+    _, status, usage = os.wait4(pid, 0)
+    wall = time.perf_counter() - t
+    if status != 0:
+        raise RuntimeError(f"render process {args} failed (status {status})")
+    return wall, usage.ru_maxrss / 1024
+
+
+def render_process(scene: str = "path_box", res: int = 256, spps=(16, 64, 256), pairs: int = 5,
+                   baseline: str = "multijitter") -> list[dict]:
+    """trihex / baseline whole-process render (PROCESS_SCRIPT): median wall-time ratio and
+    peak-memory ratio over ``pairs`` interleaved pairs, per spp, with the trihex cache fresh
+    (an empty cache directory before every trihex run) and warm (filled by a first run)."""
+    import os
+    import shutil
+    import tempfile
+    from trihex.resources import scenes_dir
+    xml = str(scenes_dir() / f"{scene}.xml")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="trihex-bench-") as tmp:
+        out = os.path.join(tmp, "out.exr")
+        base_env = dict(os.environ)
+        for spp in spps:
+            args = [xml, "{}", str(spp), str(res), out]
+            for mode in ("fresh", "warm"):
+                cache = os.path.join(tmp, f"cache-{mode}-{spp}")
+                env = dict(base_env, TRIHEX_CACHE_DIR=cache)
+                if mode == "warm":
+                    _run_process(_with(args, "trihex"), env)          # fills the cache
+                _run_process(_with(args, baseline), env)               # warm-up (page cache)
+                walls, mems = [], []
+                for _ in range(pairs):
+                    if mode == "fresh":
+                        shutil.rmtree(cache, ignore_errors=True)
+                    a = _run_process(_with(args, "trihex"), env)
+                    b = _run_process(_with(args, baseline), env)
+                    walls.append(a[0] / b[0])
+                    mems.append((a[1], b[1]))
+                mem_a = float(np.median([m[0] for m in mems]))
+                mem_b = float(np.median([m[1] for m in mems]))
+                rows.append({"scene": scene, "res": res, "spp": spp, "cache": mode,
+                             "pairs": pairs, "time_ratio": float(np.median(walls)),
+                             "time_ratio_max": float(np.max(walls)),
+                             "peak_mib": mem_a, "baseline_peak_mib": mem_b,
+                             "memory_ratio": mem_a / mem_b})
+    return rows
+
+
+def _with(args: list[str], sampler: str) -> list[str]:
+    return [a.format(sampler) if a == "{}" else a for a in args]
+
+
+def print_process_rows(rows: list[dict], baseline: str = "multijitter") -> None:
+    print(f"{'whole-process render (fresh python)':<38} {'cache':>6} {'time x ' + baseline:>18} "
+          f"{'max':>6} {'peak MiB':>9} {'base MiB':>9} {'mem x':>6}")
+    for r in rows:
+        label = f"{r['scene']} {r['res']}^2 {r['spp']} spp ({r['pairs']} pairs)"
+        print(f"{label:<38} {r['cache']:>6} {r['time_ratio']:>18.3f} {r['time_ratio_max']:>6.2f} "
+              f"{r['peak_mib']:>9.0f} {r['baseline_peak_mib']:>9.0f} {r['memory_ratio']:>6.2f}")
+
+
+def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None,
+                     density=None, repeats: int = 3) -> list[dict]:
+    """M points/s against N for uniform and adaptive sampling (and numpy's white noise, in
+    the same run), plotted to ``path``; returns the rows."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    lut = load_lut(table)
+    sample(1000, table=lut)
+    dens = as_density(density if density is not None else (lambda xy: 0.05 + xy[:, 0] ** 2))
+    rng = np.random.default_rng(0)
+    rows = []
+    for n in sizes:
+        t_u = _best(lambda: sample(n, seed=1, table=lut), repeats)
+        count = []
+        t_a = _best(lambda: count.append(len(sample(n, seed=1, table=lut, density=dens))),
+                    repeats)
+        t_np = _best(lambda: rng.random((n, 2)), repeats)
+        rows.append({"n": n, "uniform": n / t_u / 1e6, "adaptive": count[-1] / t_a / 1e6,
+                     "numpy": n / t_np / 1e6})
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for key, label in (("uniform", "trihex uniform"), ("adaptive", f"trihex adaptive ({dens.name})"),
+                       ("numpy", "numpy rng.random((N, 2))")):
+        ax.loglog([r["n"] for r in rows], [r[key] for r in rows], "o-", label=label)
+    ax.set_xlabel("N (points)")
+    ax.set_ylabel("M points / s")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return rows
+
+
+def main(argv=None) -> None:
+    """``python -m trihex.studies.bench``: the whole-process render ratios and the
+    throughput chart (the figures ``trihex bench`` does not print), for ``make bench``."""
+    import argparse
+    from pathlib import Path
+    p = argparse.ArgumentParser(prog="python -m trihex.studies.bench", description=main.__doc__)
+    p.add_argument("--process", action="store_true", help="whole-process render ratios")
+    p.add_argument("--spp", default="16,64,256", help="spp list of --process")
+    p.add_argument("--pairs", type=int, default=5, help="interleaved pairs per figure")
+    p.add_argument("--chart", default=None, help="PNG path of the throughput chart")
+    p.add_argument("--density", default="scenes/envmaps/sunset.exr",
+                   help="density of the chart's adaptive curve")
+    args = p.parse_args(argv)
+    if args.process:
+        print_process_rows(render_process(spps=tuple(int(s) for s in args.spp.split(",")),
+                                          pairs=args.pairs))
+    if args.chart:
+        Path(args.chart).parent.mkdir(parents=True, exist_ok=True)
+        rows = throughput_chart(args.chart, density=args.density)
+        print(f"{'N':>9} {'uniform M/s':>12} {'adaptive M/s':>13} {'numpy M/s':>10} "
+              f"{'uniform x numpy':>16}")
+        for r in rows:
+            print(f"{r['n']:>9} {r['uniform']:>12.2f} {r['adaptive']:>13.2f} {r['numpy']:>10.1f} "
+                  f"{r['uniform'] / r['numpy']:>16.3f}")
+        print(f"chart: {args.chart}")
+
+
+if __name__ == "__main__":
+    main()

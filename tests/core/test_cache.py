@@ -1,0 +1,93 @@
+"""The derived-data cache (trihex.tablefile): keyed, checked, atomic, movable, optional;
+tables memory-mapped from it with the same content, and lazily unpacked offsets."""
+import numpy as np
+import pytest
+
+from trihex import tablefile as tf
+from trihex.runtime.lut import COLUMNS, load_lut
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("TRIHEX_CACHE_DIR", str(tmp_path / "c"))
+    monkeypatch.delenv("TRIHEX_CACHE", raising=False)
+    return tmp_path / "c"
+
+
+def test01_roundtrip_mmap_and_memory(cache):
+    a = np.arange(1000, dtype=np.float32).reshape(10, 100)
+    path = tf.cache_store("t", {"x": 1}, a)
+    assert path is not None and path.parent == cache
+    for mmap in (False, True):
+        b = tf.cache_load("t", {"x": 1}, mmap=mmap)
+        assert b.dtype == a.dtype and np.array_equal(a, b)
+    assert not list(cache.glob("*.tmp"))
+
+
+def test02_foreign_or_corrupt_entries_are_never_used(cache):
+    a = np.arange(100, dtype=np.int64)
+    path = tf.cache_store("t", {"x": 1}, a)
+    assert tf.cache_load("t", {"x": 2}) is None                 # other key
+    assert tf.cache_load("u", {"x": 1}) is None                 # other kind
+    data = bytearray(path.read_bytes())
+    data[-3] ^= 0xFF                                            # one flipped byte
+    path.write_bytes(bytes(data))
+    assert tf.cache_load("t", {"x": 1}) is None and tf.cache_load("t", {"x": 1}, mmap=True) is None
+    path.write_bytes(bytes(data[:-8]))                          # truncated
+    assert tf.cache_load("t", {"x": 1}) is None
+    path.write_bytes(b"garbage")
+    assert tf.cache_load("t", {"x": 1}) is None
+    tf.cache_store("t", {"x": 1}, a)                            # rebuilt entry replaces it
+    assert np.array_equal(tf.cache_load("t", {"x": 1}), a)
+
+
+def test03_location_and_off_switch(tmp_path, monkeypatch):
+    monkeypatch.delenv("TRIHEX_CACHE_DIR", raising=False)
+    monkeypatch.delenv("TRIHEX_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert tf.cache_dir() == tmp_path / "xdg" / "trihex"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert tf.cache_dir() == tmp_path / "home" / ".cache" / "trihex"
+    monkeypatch.setenv("TRIHEX_CACHE", "0")
+    assert tf.cache_dir() is None
+    assert tf.cache_store("t", {"x": 1}, np.zeros(3)) is None
+    assert tf.cache_load("t", {"x": 1}) is None
+
+
+def test04_unwritable_cache_is_silent(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    monkeypatch.setenv("TRIHEX_CACHE_DIR", str(blocker / "sub"))
+    assert tf.cache_store("t", {"x": 1}, np.zeros(3)) is None
+
+
+def test05_mapped_table_equals_the_zip(cache):
+    from trihex.resources import resolve_table
+    path = resolve_table("blue-type")
+    arrays, meta = tf.load_table(path, kind="lut")
+    first, meta1, cached1 = tf.load_table_mapped(path, kind="lut")
+    second, meta2, cached2 = tf.load_table_mapped(path, kind="lut")
+    assert not cached1 and cached2 and meta1 == meta2 == meta
+    assert sorted(second) == sorted(arrays)
+    for name, a in arrays.items():
+        assert second[name].dtype == a.dtype and np.array_equal(second[name], a)
+
+
+def test06_packed_lut_reads_the_same_entries():
+    """The default table keeps its offsets packed: positions and lookups read the same
+    values as the unpacked offsets and the folded position table."""
+    lut = load_lut("blue")
+    rules = lut.tiling.irregular
+    rng = np.random.default_rng(1)
+    rows = rng.integers(0, len(lut.packed), 500)
+    col = rng.integers(0, COLUMNS, 500)
+    packed_pos = lut.positions(rules, rows, col, rules.child_type[0, :1].repeat(500))
+    keys = rng.integers(0, len(lut.key_of_state), 500)
+    slot = rng.integers(0, 37, 500)
+    packed_look = lut.lookup(keys, slot, col)
+    full = lut.offsets                                          # unpacked on demand
+    flat = lut.key_of_state[keys] * (37 * COLUMNS) + slot * COLUMNS + col
+    assert np.array_equal(packed_look, full.reshape(-1)[flat])
+    by_col = full[:, :COLUMNS, :].transpose(0, 2, 1) + rules.child_position[lut.row_type][:, None, :COLUMNS]
+    assert np.array_equal(packed_pos, by_col[rows, col])
