@@ -46,10 +46,9 @@ demo: setup
 	  --spp 4,16,64 --seeds 2 --bias-renders 0 --images --out results/demo
 
 bench: setup
-	$(WITH_LLVM) $(BIN)/trihex bench --render --density scenes/envmaps/sunset.exr \
-	  --tables blue-type,step,ramp,blue
-	$(WITH_LLVM) $(BIN)/python -m trihex.studies.bench --process --pairs 5 --spp 16,64,256 \
-	  --density scenes/envmaps/sunset.exr --chart results/bench/throughput.png
+	mkdir -p results/bench
+	$(WITH_LLVM) $(BIN)/trihex bench --render --process --density scenes/envmaps/sunset.exr \
+	  --tables blue-type,step,ramp,blue --chart results/bench/throughput.png
 
 clean:
 	rm -rf results .pytest_cache

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trihex.cli.args import float_in, load_points, point_count, positive_int
+from trihex.cli.args import float_in, int_list, load_points, point_count, positive_int
 from trihex.errors import TrihexError
 from trihex.fileio import check_output, output_dir, save_csv, save_npy
 from trihex.runtime.tiling import TILINGS, load_tiling
@@ -142,6 +142,17 @@ def add_bench(sub) -> None:
                    help="also time 256^2, 64 spp renders (path_box; env_diffuse = envmap warp, "
                    "and trihex_envmap with its pool build time) with trihex against Mitsuba's "
                    "independent sampler (llvm_ad_rgb)")
+    p.add_argument("--process", action="store_true",
+                   help="also time whole-process renders (fresh Python: load path_box 256^2, "
+                   "render, write the EXR) with trihex against multijitter, interleaved pairs, "
+                   "with the trihex cache fresh and warm, and their peak memory")
+    p.add_argument("--process-spp", type=int_list, default=[16, 64, 256],
+                   help="spp of --process (default 16,64,256)")
+    p.add_argument("--pairs", type=positive_int, default=5,
+                   help="interleaved pairs per --process figure (default 5)")
+    p.add_argument("--chart", default=None,
+                   help="also write a PNG of M points/s against N (uniform, adaptive on "
+                   "--density or a smooth callable, numpy) to this path")
     p.set_defaults(func=run_bench)
 
 
@@ -170,6 +181,18 @@ def run_bench(args) -> None:
         save_csv(csv_out, keys, [[r[k] for k in keys] for r in rows])
     if tables:
         bench.print_table_rows(bench.table_speeds(tables, repeats=max(args.repeats, 5)))
+    if args.chart:
+        chart = check_output(args.chart)
+        rows = bench.throughput_chart(chart, density=args.density)
+        print(f"{'N':>9} {'uniform M/s':>12} {'adaptive M/s':>13} {'numpy M/s':>10} "
+              f"{'uniform x numpy':>16}")
+        for r in rows:
+            print(f"{r['n']:>9} {r['uniform']:>12.2f} {r['adaptive']:>13.2f} {r['numpy']:>10.1f} "
+                  f"{r['uniform'] / r['numpy']:>16.3f}")
+        print(f"wrote {chart}")
+    if args.process:
+        bench.print_process_rows(bench.render_process(spps=tuple(args.process_spp),
+                                                      pairs=args.pairs))
     if args.render:
         bench.print_render_rows(
             bench.render_overhead(repeats=args.repeats)

@@ -228,34 +228,3 @@ def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), 
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return rows
-
-
-def main(argv=None) -> None:
-    """``python -m trihex.studies.bench``: the whole-process render ratios and the
-    throughput chart (the figures ``trihex bench`` does not print), for ``make bench``."""
-    import argparse
-    from pathlib import Path
-    p = argparse.ArgumentParser(prog="python -m trihex.studies.bench", description=main.__doc__)
-    p.add_argument("--process", action="store_true", help="whole-process render ratios")
-    p.add_argument("--spp", default="16,64,256", help="spp list of --process")
-    p.add_argument("--pairs", type=int, default=5, help="interleaved pairs per figure")
-    p.add_argument("--chart", default=None, help="PNG path of the throughput chart")
-    p.add_argument("--density", default="scenes/envmaps/sunset.exr",
-                   help="density of the chart's adaptive curve")
-    args = p.parse_args(argv)
-    if args.process:
-        print_process_rows(render_process(spps=tuple(int(s) for s in args.spp.split(",")),
-                                          pairs=args.pairs))
-    if args.chart:
-        Path(args.chart).parent.mkdir(parents=True, exist_ok=True)
-        rows = throughput_chart(args.chart, density=args.density)
-        print(f"{'N':>9} {'uniform M/s':>12} {'adaptive M/s':>13} {'numpy M/s':>10} "
-              f"{'uniform x numpy':>16}")
-        for r in rows:
-            print(f"{r['n']:>9} {r['uniform']:>12.2f} {r['adaptive']:>13.2f} {r['numpy']:>10.1f} "
-                  f"{r['uniform'] / r['numpy']:>16.3f}")
-        print(f"chart: {args.chart}")
-
-
-if __name__ == "__main__":
-    main()
