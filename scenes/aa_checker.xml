@@ -1,10 +1,11 @@
 <!-- Anti-aliasing only: a camera facing an emitting plane textured with a fine, rotated
      checkerboard (contrast 0.02 : 1). max_depth 1 = emitted radiance only, so the pixel
-     2D sample is the only random decision. Box filter. -->
+     2D sample is the only random decision. Box filter (parameter filter). -->
 <scene version="3.0.0">
     <default name="spp" value="16"/>
     <default name="res" value="128"/>
     <default name="sampler" value="independent"/>
+    <default name="filter" value="box"/>
     <integrator type="path">
         <integer name="max_depth" value="1"/>
     </integrator>
@@ -18,7 +19,7 @@
         <film type="hdrfilm">
             <integer name="width" value="$res"/>
             <integer name="height" value="$res"/>
-            <rfilter type="box"/>
+            <rfilter type="$filter"/>
         </film>
     </sensor>
     <shape type="rectangle">

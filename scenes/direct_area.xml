@@ -1,11 +1,12 @@
 <!-- Direct lighting only: a diffuse floor and a sphere under one square area light.
      The direct integrator draws the pixel 2D sample, one light 2D sample and one BSDF
      (1D + 2D) sample per pixel sample; soft shadows and the light's highlight on the
-     floor are where placement matters. Box filter. -->
+     floor are where placement matters. Box filter (parameter filter). -->
 <scene version="3.0.0">
     <default name="spp" value="16"/>
     <default name="res" value="128"/>
     <default name="sampler" value="independent"/>
+    <default name="filter" value="box"/>
     <integrator type="direct">
         <integer name="emitter_samples" value="1"/>
         <integer name="bsdf_samples" value="1"/>
@@ -21,7 +22,7 @@
         <film type="hdrfilm">
             <integer name="width" value="$res"/>
             <integer name="height" value="$res"/>
-            <rfilter type="box"/>
+            <rfilter type="$filter"/>
         </film>
     </sensor>
     <shape type="rectangle">

@@ -2,11 +2,12 @@
      (CC0, envmaps/LICENSE.txt). direct integrator with one emitter sample and no BSDF
      sample by default (parameters emitter_samples, bsdf_samples; 1 and 1 = MIS), so the
      emitter's 2D sample (the envmap warp) is the only light decision. Used by the
-     environment-map study. Box filter. -->
+     environment-map study. Box filter (parameter filter). -->
 <scene version="3.0.0">
     <default name="spp" value="16"/>
     <default name="res" value="128"/>
     <default name="sampler" value="independent"/>
+    <default name="filter" value="box"/>
     <default name="envmap" value="envmaps/sunset.exr"/>
     <default name="emitter_samples" value="1"/>
     <default name="bsdf_samples" value="0"/>
@@ -25,7 +26,7 @@
         <film type="hdrfilm">
             <integer name="width" value="$res"/>
             <integer name="height" value="$res"/>
-            <rfilter type="box"/>
+            <rfilter type="$filter"/>
         </film>
     </sensor>
     <emitter type="envmap">

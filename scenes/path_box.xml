@@ -1,10 +1,11 @@
 <!-- Full path tracing: a closed box with coloured walls, two diffuse blocks and a ceiling
      light; path integrator, max_depth 6 (up to 6 bounces, 6 sampler dimensions each).
-     Box filter. -->
+     Box filter (parameter filter). -->
 <scene version="3.0.0">
     <default name="spp" value="16"/>
     <default name="res" value="128"/>
     <default name="sampler" value="independent"/>
+    <default name="filter" value="box"/>
     <integrator type="path">
         <integer name="max_depth" value="6"/>
     </integrator>
@@ -19,7 +20,7 @@
         <film type="hdrfilm">
             <integer name="width" value="$res"/>
             <integer name="height" value="$res"/>
-            <rfilter type="box"/>
+            <rfilter type="$filter"/>
         </film>
     </sensor>
     <bsdf type="diffuse" id="white"><rgb name="reflectance" value="0.72"/></bsdf>

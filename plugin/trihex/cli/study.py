@@ -1,6 +1,8 @@
 """``trihex study ...``: one subcommand per study, each owning its options and defaults."""
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
 from trihex.cli.args import int_list, names, non_negative_int, point_count, positive_int
@@ -107,30 +109,103 @@ def _run_adaptive(args) -> None:
 
 
 # ---------------------------------------------------------------------------- renders
-def _render_options(q, seeds: int, res: int) -> None:
+def _render_options(q, seeds: int, res: int | None) -> None:
     q.add_argument("--spp", type=int_list, default=[1, 4, 16, 64, 256],
                    help="samples per pixel (default 1,4,16,64,256)")
     q.add_argument("--seeds", type=positive_int, default=seeds,
                    help=f"renders per sampler and spp (default {seeds})")
-    q.add_argument("--res", type=positive_int, default=res,
-                   help=f"image width and height (default {res})")
+    if res is not None:
+        q.add_argument("--res", type=positive_int, default=res,
+                       help=f"image width and height (default {res})")
     q.add_argument("--bias-renders", type=non_negative_int, default=16,
                    help="trihex renders of the bias check (default 16; 0 = off)")
 
 
+def _resolution(text: str) -> tuple[int, int | None]:
+    """argparse type: 'N' (width N; a project scene N x N, a file keeps its aspect) or 'WxH'."""
+    w, sep, h = text.lower().partition("x")
+    try:
+        size = (positive_int(w), positive_int(h) if sep else None)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected N or WxH (positive integers), got "
+                                         f"'{text}'") from None
+    return size
+
+
+def _crop(text: str) -> tuple[int, int, int, int]:
+    """argparse type: 'X,Y,W,H', the film's crop window in pixels."""
+    parts = text.split(",")
+    try:
+        x, y, w, h = (int(p) for p in parts)
+    except ValueError:
+        x = y = w = h = -1
+    if min(x, y) < 0 or min(w, h) < 1:
+        raise argparse.ArgumentTypeError(f"expected X,Y,W,H (offsets >= 0, sizes >= 1), "
+                                         f"got '{text}'")
+    return x, y, w, h
+
+
+def _ref_spp(text: str) -> int | None:
+    """argparse type: 'auto' (None) or a positive integer."""
+    return None if text == "auto" else positive_int(text)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got '{text}'")
+    return v
+
+
 def _add_pixel(studies):
     from trihex.studies.render import SCENES
-    q = studies.add_parser("pixel", help="Mitsuba renders of scenes/ with every sampler",
-                           description="Renders of the scenes with Mitsuba's samplers and trihex "
+    q = studies.add_parser("pixel", help="Mitsuba renders of scenes with every sampler",
+                           description="Renders of project scenes (--scenes) or of any "
+                           "Mitsuba 3 scene file (--scene) with Mitsuba's samplers and trihex "
                            "against cached references: CSV (scene, sampler, spp, seed, mse, "
-                           "seconds), MSE vs spp, MSE vs time, error spectra, and a bias check "
-                           "of trihex (z-scores).")
-    q.add_argument("--scenes", default=",".join(SCENES),
-                   help=f"comma-separated scenes (default {','.join(SCENES)})")
+                           "seconds, filter, res, ref_spp), MSE vs spp, MSE vs time, error "
+                           "spectra, a bias check of trihex (z-scores) and a verdict per scene. "
+                           "Finished cells are kept in OUT/pixel_cells.jsonl: a rerun renders "
+                           "only the cells it has not got. --workers / --scheduler run the "
+                           "renders on Dask with the in-process numbers (bit for bit with a "
+                           "box filter; a filter that splats into neighbouring pixels, such as "
+                           "gaussian, adds Mitsuba's thread-order rounding, up to 1e-4 "
+                           "relative, even between two in-process runs).")
+    q.add_argument("--scenes", default=None,
+                   help=f"comma-separated project scenes (default {','.join(SCENES)} when no "
+                   "--scene is given)")
+    q.add_argument("--scene", action="append", default=[], metavar="FILE.xml",
+                   help="a Mitsuba 3 scene file (or a project scene name); repeatable. The "
+                   "study sets its sensor's sampler, sample count and seed and keeps the rest")
+    q.add_argument("--sensor", default=None, metavar="ID",
+                   help="the sensor to render (id or index) in scenes with several")
     q.add_argument("--samplers", default=None,
                    help="comma-separated samplers (default all); trihex:TABLE is trihex with "
                    "another offset table, e.g. trihex:step")
-    _render_options(q, seeds=4, res=128)
+    _render_options(q, seeds=4, res=None)
+    q.add_argument("--res", type=_resolution, default=None, metavar="N|WxH",
+                   help="film size: N (project scenes N x N; a --scene file width N at its "
+                   "own aspect) or WxH (default: 128 for project scenes, a file's own size)")
+    q.add_argument("--crop", type=_crop, default=None, metavar="X,Y,W,H",
+                   help="render only this window of the film (pixels)")
+    q.add_argument("--filter", choices=("box", "gaussian"), default=None,
+                   help="reconstruction filter (default: box for project scenes; a --scene "
+                   "file keeps its own)")
+    q.add_argument("--ref-spp", type=_ref_spp, default=None, metavar="N|auto",
+                   help="reference spp (default auto: noise below 2 %% of the smallest MSE, "
+                   "from a pilot; project scenes at least 8192, aa_checker 16384)")
+    q.add_argument("--target-mse", type=_positive_float, default=None, metavar="MSE",
+                   help="the verdict's MSE (default: the largest of the samplers' smallest "
+                   "mean MSEs, reached by all)")
+    q.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                   help="render on a local Dask cluster of N worker processes (each with "
+                   "cores / N Dr.Jit threads); default: in this process")
+    q.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="render on an existing Dask cluster (e.g. tcp://host:8786); scene "
+                   "files must be at the same paths on its workers")
     q.add_argument("--images", action="store_true", help="also write 16-spp PNGs")
     q.set_defaults(func=_run_pixel)
     return q
@@ -138,16 +213,44 @@ def _add_pixel(studies):
 
 def _run_pixel(args) -> None:
     from trihex.studies import render as rd
-    from trihex.studies.pixel import SAMPLERS, pixel_study, summarize
-    scenes = names(args.scenes, list(rd.SCENES), "scene")
+    from trihex.studies.pixel import SAMPLERS, NOISE_TARGET, run_study, scene_specs, summarize
+    if args.scenes is not None:
+        scenes = names(args.scenes, list(rd.SCENES), "scene")
+    else:
+        scenes = [] if args.scene else list(rd.SCENES)
     samplers = names(args.samplers, SAMPLERS, "sampler", "trihex:") if args.samplers \
         else list(SAMPLERS)
+    if args.workers is not None and args.scheduler is not None:
+        raise TrihexError("give --workers (a local Dask cluster) or --scheduler (an existing "
+                          "one), not both")
     out = output_dir(args.out)
-    rows, bias = pixel_study(out, scenes=scenes, spps=args.spp, seeds=args.seeds, res=args.res,
-                             samplers=samplers, bias_renders=args.bias_renders,
-                             images=args.images, progress=not args.quiet)
-    _print_render_summary(summarize(rows), bias, "scene", 12)
-    print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'}")
+    specs = scene_specs(names=scenes, files=args.scene, sensor=args.sensor, res=args.res,
+                        crop=args.crop, filt=args.filter)
+    st = run_study(out, specs, samplers=samplers, spps=args.spp, seeds=args.seeds,
+                   ref_spp=args.ref_spp, bias_renders=args.bias_renders, images=args.images,
+                   progress=not args.quiet, workers=args.workers, scheduler=args.scheduler,
+                   target_mse=args.target_mse)
+    _print_render_summary(summarize(st.rows), st.bias, "scene",
+                          max([12] + [len(s.label) + 1 for s in specs]))
+    for label, r in st.references.items():
+        line = f"reference {label}: {r['sampler']} {r['spp']} spp" + (
+            " (auto)" if r["auto"] else "")
+        if r["noise_ratio"] is not None:
+            line += (f", noise {r['noise']:.3g} = {100 * r['noise_ratio']:.2f} % of the "
+                     f"smallest MSE ({r['smallest_mse']:.3g})")
+            if r["noise_ratio"] > NOISE_TARGET:
+                need = 1024 * int(np.ceil(r["spp"] * r["noise_ratio"] / NOISE_TARGET / 1024))
+                line += f"; above {100 * NOISE_TARGET:.0f} %: rerun with --ref-spp {need}"
+        print(line)
+    for v in st.verdicts.values():
+        print(f"verdict {v['text']}")
+    c = st.cells
+    others = ", ".join(f"{c[k]} {k}" for k in ("pilot renders", "reference renders",
+                                              "bias renders", "image renders") if c[k])
+    print(f"cells: {c['rendered']} rendered, {c['done']} already done, {c['skipped']} skipped "
+          f"(spp the sampler rounds); {others or 'no other renders'}; {st.backend}")
+    print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'} (cells: "
+          f"{out / 'pixel_cells.jsonl'})")
 
 
 def _add_envmap(studies):

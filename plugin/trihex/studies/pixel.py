@@ -1,17 +1,30 @@
 """``trihex study pixel``: render error of trihex against Mitsuba's samplers.
 
-Every scene is rendered with each sampler at each spp over K seeds against a cached
-high-spp reference (multijitter, averaged over 1024-spp chunks with distinct seeds; not
-ldsampler, whose path-traced mean is biased in Mitsuba 3.9.1: path_box at 1024 spp
-0.171868 +- 0.000007 against independent's 0.172373 +- 0.000056); the CSV has one row per render
-(scene, sampler, spp, seed, mse, seconds). Render seeds are spaced by 2^24 so that the
-built-in samplers' per-pixel hashes (TEA(key, spp * pixel + seed)) never repeat across
-seeds. Charts: MSE vs spp, MSE vs wall time, and the radially averaged power spectrum of
-the error image (trihex vs independent) at one spp.
+Every scene (a project scene, or any Mitsuba 3 scene file: ``trihex.studies.scenefile``) is
+rendered with each sampler at each spp over K seeds against a cached high-spp reference
+(multijitter, averaged over 1024-spp chunks with distinct seeds; not ldsampler, whose
+path-traced mean is biased in Mitsuba 3.9.1: path_box at 1024 spp 0.171868 +- 0.000007
+against independent's 0.172373 +- 0.000056). Without ``--ref-spp`` the reference has as many
+chunks as make its noise (the chunks' per-pixel variance over their count) below 2 % of the
+smallest MSE, predicted by a pilot (``_reference_plan``) and measured afterwards; project
+scenes keep at least their historic 8192 (aa_checker 16384) spp. References are cached
+under OUT/reference/ by a hash of the scene, its files, the variant and the settings.
+
+A cell (scene, sampler, spp, seed) is one timed render; finished cells are appended to
+OUT/pixel_cells.jsonl as they finish (``trihex.studies.cells``), so a rerun renders only the
+cells it has not got, and an interrupted run loses only the cells in flight. Cells run in
+this process or on Dask (``trihex.studies.parallel``) with the same numbers. The CSV has one
+row per render (scene, sampler, spp, seed, mse, seconds, filter, res, ref_spp). Render seeds
+are spaced by 2^24 so that the built-in samplers' per-pixel hashes (TEA(key, spp * pixel +
+seed)) never repeat across seeds. Charts: MSE vs spp, MSE vs wall time, and the radially
+averaged power spectrum of the error image (trihex vs independent) at one spp; a verdict per
+scene names the sampler that reaches a given MSE in the least render time.
 """
 from __future__ import annotations
 
 import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -21,12 +34,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from trihex.fileio import save_csv  # noqa: E402
-from trihex.runtime.density import LUMINANCE  # noqa: E402
+from trihex.fileio import save_csv, write_atomic  # noqa: E402
+from trihex.resources import scenes_dir  # noqa: E402
+from trihex.studies import cells, parallel, scenefile  # noqa: E402
 from trihex.studies import render as rd  # noqa: E402
+from trihex.studies.cells import SEED_STRIDE, radial_error_spectrum  # noqa: E402,F401
 
 SAMPLERS = rd.BUILTIN_SAMPLERS + ("trihex",)
-SEED_STRIDE = 1 << 24
 REFERENCE_SAMPLER = "multijitter"
 REFERENCE_SPP = {"aa_checker": 16384}
 REFERENCE_SPP_DEFAULT = 8192
@@ -64,73 +78,486 @@ def reference(out: Path, scene_name: str, res: int, progress: bool = True,
     acc = 0.0
     for k in tqdm(range(chunks), desc=f"reference {scene_name}", disable=not progress,
                   leave=False):
-        img, _ = rd.render(scene, 1024, seed=977 * SEED_STRIDE // 1024 + 7919 * k)
+        img, _ = rd.render(scene, 1024, seed=chunk_seed(k))
         acc = acc + img
     ref = acc / chunks
     write_exr(path, ref)
     return ref
 
 
-def radial_error_spectrum(err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Radially averaged |FFT|^2 of a luminance error image (frequency in cycles/pixel)."""
-    e = err @ LUMINANCE
-    e = e - e.mean()
-    p = np.abs(np.fft.fft2(e)) ** 2 / e.size
-    fy, fx = np.meshgrid(np.fft.fftfreq(e.shape[0]), np.fft.fftfreq(e.shape[1]), indexing="ij")
-    f = np.hypot(fx, fy)
-    bins = np.linspace(0, 0.5, 26)
-    idx = np.digitize(f.ravel(), bins) - 1
-    ok = (idx >= 0) & (idx < len(bins) - 1)
-    s = np.bincount(idx[ok], weights=p.ravel()[ok], minlength=len(bins) - 1)
-    c = np.bincount(idx[ok], minlength=len(bins) - 1)
-    with np.errstate(invalid="ignore"):
-        return 0.5 * (bins[1:] + bins[:-1]), s / c
+REF_CHUNK = 1024               # spp of one reference chunk (chunks have distinct seeds)
+NOISE_TARGET = 0.02            # reference noise / smallest MSE, at most
+PILOT_MARGIN = 1.5             # the smallest MSE may fall this far below the pilot's estimate
+PILOT_SEED = 0xF0800000        # between the cell seeds' strides: no hash repeats them
+BIAS_SEED = 1 << 31
+MIN_CHUNKS_FILE = 4            # a --scene file's reference: at least 4 chunks
+
+
+def chunk_seed(k: int) -> int:
+    """Render seed of reference chunk k (the same formula as the historic references)."""
+    return 977 * SEED_STRIDE // 1024 + 7919 * k
+
+
+@dataclass
+class Study:
+    """What a pixel study measured: the CSV rows, bias checks, references, verdicts and how
+    many cells were rendered now, found done, or skipped (a count the sampler rounds)."""
+    rows: list
+    bias: dict
+    references: dict
+    verdicts: dict
+    cells: dict
+    backend: str
+
+
+def scene_specs(names=(), files=(), sensor: str | None = None, res: tuple | None = None,
+                crop: tuple | None = None, filt: str | None = None,
+                variant: str = rd.DEFAULT_VARIANT) -> list[scenefile.SceneSpec]:
+    """Project scenes by name and scene files (paths, or project names), parsed, edited and
+    test-loaded (errors in one line, before any output)."""
+    rd.use_variant(variant)
+    entries = [((scenes_dir() / f"{n}.xml").resolve(), True) for n in names]
+    entries += [scenefile.resolve(f) for f in files]
+    specs = []
+    for (path, project), label in zip(entries, scenefile.labels(entries)):
+        spec = scenefile.prepare(path, project, label, sensor=sensor, res=res, crop=crop,
+                                 filt=filt, variant=variant, ref_sampler=REFERENCE_SAMPLER)
+        spec.min_chunks = (REFERENCE_SPP.get(label, REFERENCE_SPP_DEFAULT) // REF_CHUNK
+                           if project else MIN_CHUNKS_FILE)
+        specs.append(spec)
+    return specs
+
+
+def sampler_counts(samplers, spps) -> dict:
+    """(sampler, spp) -> whether the sampler renders exactly spp (orthogonal: prime squares;
+    stratified: squares); a sampler Mitsuba cannot make is refused in one line."""
+    import mitsuba as mi
+    level = mi.log_level()
+    mi.set_log_level(mi.LogLevel.Error)
+    out = {}
+    try:
+        for label in samplers:
+            kind, _, table = label.partition(":")
+            for spp in spps:
+                props = {"type": kind, "sample_count": int(spp)}
+                if table:
+                    props["table"] = table
+                try:
+                    out[(label, spp)] = int(mi.load_dict(props).sample_count()) == spp
+                except Exception as exc:            # noqa: BLE001 - Mitsuba's own errors
+                    raise scenefile.SceneError(f"sampler '{label}': "
+                                               f"{scenefile.mitsuba_message(exc)}") from None
+    finally:
+        mi.set_log_level(level)
+    return out
+
+
+def sampler_fingerprint(label: str) -> str:
+    """What a sampler's renders depend on besides the scene: Mitsuba's version (in the scene
+    key) for the built-ins; for trihex also its code (plugins, runtime, sampling) and table,
+    so cells rendered by an older trihex are not taken for new ones."""
+    kind, _, table = label.partition(":")
+    if kind != "trihex":
+        return kind
+    import hashlib
+
+    from trihex.resources import resolve_table
+    root = Path(__file__).resolve().parents[1]          # the trihex package
+    h = hashlib.sha256()
+    for f in sorted([*root.glob("plugins/*.py"), *root.glob("runtime/*.py"),
+                     root / "sampling.py"]):
+        h.update(f.name.encode() + f.read_bytes())
+    path = resolve_table(table or "blue")
+    if path.is_file():
+        h.update(path.read_bytes())
+    return f"{label}:{h.hexdigest()[:16]}"
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _write_json(path: Path, data: dict) -> None:
+    write_atomic(path, json.dumps(data, indent=1).encode())
+
+
+def _image_task(spec, sampler: str, spp: int, seed: int, variant: str) -> dict:
+    return {"spec": spec, "sampler": sampler, "spp": int(spp), "seed": int(seed),
+            "variant": variant}
+
+
+def _reference_plan(specs, samplers, spps, accepts, ref_spp, be, variant, refdir, progress,
+                    counts):
+    """Per scene (label): (chunk spp, chunks, pilot). An explicit ``ref_spp`` is split into
+    max(2, ceil(ref_spp / 1024)) chunks. Otherwise a pilot measures each sampler's variance
+    at its largest spp (half the mean squared difference of two renders) and that of a
+    1024-spp reference chunk, and takes the fewest chunks (the scene's minimum times a power
+    of two) whose predicted noise is below 2 % of the smallest variance / PILOT_MARGIN.
+    Returns the plan and the pilot's two reference chunks (reused as chunks 0 and 1)."""
+    import mitsuba as mi
+    plans, early = {}, {}
+    if ref_spp is not None:
+        k = max(2, math.ceil(ref_spp / REF_CHUNK))
+        c = math.ceil(ref_spp / k)
+        level = mi.log_level()
+        mi.set_log_level(mi.LogLevel.Error)
+        try:
+            c = int(mi.load_dict({"type": REFERENCE_SAMPLER, "sample_count": c}).sample_count())
+        finally:
+            mi.set_log_level(level)
+        return {s.label: {"chunk_spp": c, "chunks": k, "pilot": None} for s in specs}, early
+    cache_path = refdir / "pilot.json"
+    cache = _read_json(cache_path)
+    wanted = {}                                # (label, sampler) -> (key, spp, seeds)
+    for spec in specs:
+        for s in samplers:
+            ok = [p for p in spps if accepts[(s, p)]]
+            if ok:
+                top = max(ok)
+                wanted[(spec.label, s)] = (scenefile.digest(spec.key, sampler_fingerprint(s),
+                                                            top, PILOT_SEED, "pilot-v1"), top,
+                                           [PILOT_SEED + SEED_STRIDE * j for j in (0, 1)])
+        wanted[(spec.label, "@reference")] = (
+            scenefile.digest(spec.key, REFERENCE_SAMPLER, REF_CHUNK, "ref-pilot-v1"),
+            REF_CHUNK, [chunk_seed(0), chunk_seed(1)])
+    by_label = {s.label: s for s in specs}
+    jobs = [(w, j) for w, (key, _, _) in wanted.items() if key not in cache for j in (0, 1)]
+    if jobs:
+        images: dict = {}
+        items = [(_image_task(by_label[w[0]], REFERENCE_SAMPLER if w[1] == "@reference"
+                              else w[1], wanted[w][1], wanted[w][2][j], variant),)
+                 for w, j in jobs]
+        bar = tqdm(total=len(items), desc="pilot", disable=not progress, leave=False)
+        for i, (img, _) in be.run(cells.render_image, items):
+            counts["pilot renders"] += 1
+            w, j = jobs[i]
+            images.setdefault(w, {})[j] = img
+            if len(images[w]) == 2:
+                a, b = images[w][0], images[w][1]
+                cache[wanted[w][0]] = float(np.mean((a - b) ** 2) / 2)
+                if w[1] == "@reference":
+                    early[w[0]] = images.pop(w)
+                else:
+                    del images[w]
+            bar.update(1)
+        bar.close()
+        refdir.mkdir(parents=True, exist_ok=True)
+        _write_json(cache_path, cache)
+    for spec in specs:
+        var = {s: cache[wanted[(spec.label, s)][0]] for s in samplers
+               if (spec.label, s) in wanted}
+        v_ref = cache[wanted[(spec.label, "@reference")][0]]
+        positive = [v for v in var.values() if v > 0]
+        k = spec.min_chunks
+        if positive and v_ref > 0:
+            need = v_ref * PILOT_MARGIN / (NOISE_TARGET * min(positive))
+            while k < need:
+                k *= 2
+        plans[spec.label] = {"chunk_spp": REF_CHUNK, "chunks": k,
+                             "pilot": {"variance": var, "reference_chunk_variance": v_ref}}
+    return plans, early
+
+
+def _references(specs, plans, early, be, variant, refdir, images, out, progress,
+                counts) -> dict:
+    """Per scene: the cached (or now rendered) reference, its key, spp and measured noise
+    (the chunks' per-pixel variance over the chunk count, averaged over the image)."""
+    refs, jobs = {}, []
+    for spec in specs:
+        plan = plans[spec.label]
+        c, k = plan["chunk_spp"], plan["chunks"]
+        key = scenefile.digest(spec.key, REFERENCE_SAMPLER, c, k, "reference-v1")
+        path = refdir / f"{spec.label}_{spec.res_tag}_{REFERENCE_SAMPLER}_{c * k}spp_{key[:10]}.exr"
+        meta = _read_json(path.with_suffix(".json"))
+        entry = {"key": key, "path": path, "spp": c * k, "chunks": k, "chunk_spp": c,
+                 "pilot": plan["pilot"]}
+        if path.is_file() and meta.get("key") == key:
+            entry.update(image=read_exr(path), noise=meta.get("noise"), cached=True)
+        else:
+            entry.update(cached=False, sum=None, sq=None, next=0, pending={})
+            pre = early.get(spec.label, {}) if c == REF_CHUNK else {}
+            entry["pending"].update({j: img for j, img in pre.items() if j < k})
+            jobs += [(spec, j) for j in range(k) if j not in entry["pending"]]
+        refs[spec.label] = entry
+
+    def absorb(entry):
+        while entry["next"] in entry["pending"]:     # in chunk order: the same sums anywhere
+            img = entry["pending"].pop(entry["next"])
+            entry["sum"] = img if entry["sum"] is None else entry["sum"] + img
+            entry["sq"] = img ** 2 if entry["sq"] is None else entry["sq"] + img ** 2
+            entry["next"] += 1
+
+    items = [(_image_task(spec, REFERENCE_SAMPLER, refs[spec.label]["chunk_spp"],
+                          chunk_seed(j), variant),) for spec, j in jobs]
+    bar = tqdm(total=len(items), desc="references", disable=not progress, leave=False)
+    for entry in refs.values():
+        if not entry["cached"]:
+            absorb(entry)
+    for i, (img, _) in be.run(cells.render_image, items):
+        counts["reference renders"] += 1
+        spec, j = jobs[i]
+        refs[spec.label]["pending"][j] = img
+        absorb(refs[spec.label])
+        bar.update(1)
+    bar.close()
+    for spec in specs:
+        entry = refs[spec.label]
+        if entry["cached"]:
+            continue
+        k = entry["chunks"]
+        ref = entry["sum"] / k
+        var = np.maximum(entry["sq"] - entry["sum"] ** 2 / k, 0) / (k - 1)
+        entry["noise"] = float(np.mean(var) / k)
+        refdir.mkdir(parents=True, exist_ok=True)
+        write_exr(entry["path"], ref)
+        entry["image"] = ref.astype(np.float32).astype(np.float64)   # as read back
+        _write_json(entry["path"].with_suffix(".json"), {
+            "key": entry["key"], "scene": spec.source, "files": spec.files,
+            "params": spec.params, "filter": spec.filter, "size": list(spec.size),
+            "crop": list(spec.crop), "variant": variant, "sampler": REFERENCE_SAMPLER,
+            "chunks": k, "chunk_spp": entry["chunk_spp"], "spp": entry["spp"],
+            "noise": entry["noise"], "pilot": entry["pilot"]})
+        for name in ("sum", "sq", "pending"):
+            entry.pop(name, None)
+    for spec in specs:
+        if images:
+            save_png(out / "images" / f"{spec.label}_reference.png", refs[spec.label]["image"])
+    return refs
+
+
+def _spectrum_spp(spps) -> int:
+    return min(spps, key=lambda s: (abs(math.log(s / 16)), s))
+
+
+def _designated(sampler: str) -> bool:
+    return sampler in ("independent", "multijitter") or sampler.startswith("trihex")
+
+
+def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts, spp=16,
+          sampler="trihex") -> dict:
+    """z-scores of the mean of ``renders`` trihex renders against each reference (see
+    ``bias_check``), cached in pixel_bias.json."""
+    if renders <= 1 or sampler not in samplers:
+        return {}
+    path = out / "pixel_bias.json"
+    cache = _read_json(path)
+    keys = {s.label: scenefile.digest(s.key, refs[s.label]["key"], sampler_fingerprint(sampler),
+                                      spp, renders, BIAS_SEED, "bias-v1") for s in specs}
+    todo = [s for s in specs if keys[s.label] not in cache]
+    items = [(_image_task(s, sampler, spp, BIAS_SEED + SEED_STRIDE * k, variant),)
+             for s in todo for k in range(renders)]
+    imgs: dict = {}
+    bar = tqdm(total=len(items), desc="bias", disable=not progress, leave=False)
+    for i, (img, _) in be.run(cells.render_image, items):
+        imgs[i] = img
+        counts["bias renders"] += 1
+        bar.update(1)
+    bar.close()
+    for n, s in enumerate(todo):
+        stack = np.stack([imgs[n * renders + k] for k in range(renders)])
+        cache[keys[s.label]] = bias_stats(stack, refs[s.label]["image"], spp)
+    if todo:
+        _write_json(path, cache)
+    return {s.label: cache[keys[s.label]] for s in specs}
+
+
+def bias_stats(imgs: np.ndarray, ref: np.ndarray, spp: int) -> dict:
+    """z-scores of a stack of renders' mean against a reference (see ``bias_check``)."""
+    renders = len(imgs)
+    means = imgs.mean(axis=(1, 2, 3))
+    z_img = (means.mean() - ref.mean()) / (means.std(ddof=1) / np.sqrt(renders))
+    se = imgs.std(axis=0, ddof=1) / np.sqrt(renders)
+    ok = se > 0
+    zp = np.abs(imgs.mean(axis=0) - ref)[ok] / se[ok]
+    return {"renders": renders, "spp": spp, "z_image": float(z_img),
+            "frac_pixels_3sigma": float(np.mean(zp > 3)), "mean": float(means.mean()),
+            "reference_mean": float(ref.mean())}
+
+
+def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), seeds: int = 4,
+              ref_spp: int | None = None, bias_renders: int = 16, images: bool = False,
+              progress: bool = True, workers: int | None = None, scheduler: str | None = None,
+              target_mse: float | None = None, variant: str = rd.DEFAULT_VARIANT) -> Study:
+    """Render every cell not yet in the ledger, then write the CSV, summary and charts.
+
+    Phases (each on the backend, results in any order): the reference pilot (auto
+    ``ref_spp``), the references, the cells (each appended to the ledger as it finishes),
+    the bias renders. Finished cells, references, pilots and bias checks are found by their
+    keys and not rendered again.
+    """
+    import drjit as dr
+    rd.use_variant(variant)
+    spps = [int(s) for s in spps]
+    accepts = sampler_counts(samplers, spps)
+    prints = {s: sampler_fingerprint(s) for s in samplers}
+    refdir = out / "reference"
+    ledger = cells.Ledger(out / "pixel_cells.jsonl")
+    sspp = _spectrum_spp(spps)
+    counts = {"rendered": 0, "done": 0, "skipped": 0, "pilot renders": 0,
+              "reference renders": 0, "bias renders": 0, "image renders": 0}
+    try:
+        with parallel.backend(workers, scheduler) as be:
+            threads = be.threads or dr.thread_count()
+            plans, early = _reference_plan(specs, samplers, spps, accepts, ref_spp, be,
+                                           variant, refdir, progress, counts)
+            refs = _references(specs, plans, early, be, variant, refdir, images, out,
+                               progress, counts)
+            todo, extra = [], []
+            for spec in specs:
+                ref = refs[spec.label]
+                for s in samplers:
+                    for spp in spps:
+                        for k in range(seeds):
+                            if not accepts[(s, spp)]:
+                                counts["skipped"] += 1
+                                continue
+                            key = scenefile.digest(spec.key, ref["key"], prints[s], spp, k,
+                                                   "cell-v1")
+                            mark = k == 0 and spp == sspp and _designated(s)
+                            png = out / "images" / f"{spec.label}_{s}_{spp}spp.png"
+                            if key in ledger.records:
+                                counts["done"] += 1
+                                if images and mark and not png.is_file():
+                                    extra.append((spec, s, spp, png))
+                                continue
+                            todo.append((key, spec, s, spp, k, images and mark, png))
+            shared = {spec.label: be.share(refs[spec.label]["image"]) for spec in specs
+                      if any(t[1] is spec for t in todo)}
+            items = [({"spec": spec, "sampler": s, "spp": spp, "k": k, "variant": variant,
+                       "spectrum": spp == sspp and k == 0 and _designated(s), "image": im},
+                      shared[spec.label]) for _, spec, s, spp, k, im, _ in todo]
+            bar = tqdm(total=len(items), desc="pixel study", disable=not progress,
+                       unit="cell", smoothing=0.1)
+            for i, res in be.run(cells.render_cell, items):
+                key, spec, s, spp, k, _, png = todo[i]
+                rec = {"key": key, "scene": spec.label, "sampler": s, "spp": spp, "seed": k,
+                       "filter": spec.filter, "res": spec.res_tag,
+                       "ref_spp": refs[spec.label]["spp"], **{
+                           n: res[n] for n in ("skip", "mse", "seconds", "spectrum")
+                           if n in res}}
+                ledger.append(rec)
+                counts["rendered"] += 1
+                if res.get("image") is not None:
+                    save_png(png, res["image"])
+                bar.update(1)
+            bar.close()
+            if extra:
+                items = [(_image_task(spec, s, spp, cells.cell_seed(0), variant),)
+                         for spec, s, spp, _ in extra]
+                for i, (img, _) in be.run(cells.render_image, items):
+                    save_png(extra[i][3], img)
+                    counts["image renders"] += 1
+            bias = _bias(specs, refs, samplers, bias_renders, be, variant, out, progress,
+                         counts)
+            backend_name = be.description
+    finally:
+        ledger.close()
+    rows, spectra = [], {}
+    for spec in specs:
+        ref = refs[spec.label]
+        for s in samplers:
+            for spp in spps:
+                if not accepts[(s, spp)]:
+                    continue
+                for k in range(seeds):
+                    rec = ledger.records[scenefile.digest(spec.key, ref["key"], prints[s],
+                                                          spp, k, "cell-v1")]
+                    if rec.get("skip"):
+                        continue
+                    rows.append({"scene": spec.label, "sampler": s, "spp": spp, "seed": k,
+                                 "mse": rec["mse"], "seconds": rec["seconds"],
+                                 "filter": spec.filter, "res": spec.res_tag,
+                                 "ref_spp": ref["spp"]})
+                    if rec.get("spectrum"):
+                        f, p = rec["spectrum"]
+                        spectra[(spec.label, s)] = (np.array(f), np.array(
+                            [np.nan if v is None else v for v in p], dtype=float))
+    labels = [s.label for s in specs]
+    summ = summarize(rows)
+    references, verdicts = {}, {}
+    for spec in specs:
+        ref = refs[spec.label]
+        mses = [r["mse"] for r in rows if r["scene"] == spec.label]
+        smallest = min(mses) if mses else None
+        references[spec.label] = {
+            "sampler": REFERENCE_SAMPLER, "spp": ref["spp"], "noise": ref["noise"],
+            "smallest_mse": smallest, "path": str(ref["path"]),
+            "noise_ratio": (ref["noise"] / smallest if smallest and ref["noise"] is not None
+                            else None), "auto": ref_spp is None}
+        verdicts[spec.label] = verdict(summ, spec.label, target_mse)
+    save_csv(out / "pixel.csv", CSV_COLUMNS,
+             [[r["scene"], r["sampler"], r["spp"], r["seed"], f"{r['mse']:.6e}",
+               f"{r['seconds']:.4f}", r["filter"], r["res"], r["ref_spp"]] for r in rows])
+    summary = {"mean": summ, "bias": bias, "references": references,
+               "verdicts": {k: v["text"] for k, v in verdicts.items()}, "cells": counts,
+               "backend": backend_name, "threads": threads}
+    write_atomic(out / "pixel_summary.json", json.dumps(summary, indent=1).encode())
+    charts(out, rows, spectra, labels, time_label=f"seconds ({variant}, {backend_name}, "
+           f"{threads} threads per render)", spectrum_spp=sspp)
+    return Study(rows=rows, bias=bias, references=references, verdicts=verdicts,
+                 cells=counts, backend=backend_name)
+
+
+CSV_COLUMNS = ["scene", "sampler", "spp", "seed", "mse", "seconds", "filter", "res", "ref_spp"]
+
+
+def time_to_mse(points: list[tuple[float, float]], target: float) -> float | None:
+    """Seconds at which (seconds, MSE) points in spp order first reach ``target``: log-log
+    interpolation between the measured points around it (the first point's time if it is
+    already below); None if never reached."""
+    for i, (t, m) in enumerate(points):
+        if m <= target:
+            if i == 0:
+                return t
+            t0, m0 = points[i - 1]
+            if m0 <= m or t0 <= 0 or t <= 0:
+                return t
+            frac = (math.log(m0) - math.log(target)) / (math.log(m0) - math.log(m))
+            return math.exp(math.log(t0) + frac * (math.log(t) - math.log(t0)))
+    return None
+
+
+def verdict(summ: dict, scene: str, target: float | None = None) -> dict:
+    """Which sampler reaches MSE ``target`` (default: the largest of the samplers' smallest
+    mean MSEs, a level every sampler reaches) in the least render time."""
+    curves: dict = {}
+    for key, v in summ.items():
+        sc, s, spp = key.split("|")
+        if sc == scene:
+            curves.setdefault(s, []).append((int(spp), v["seconds"], v["mse"]))
+    if not curves:
+        return {"text": f"{scene}: no cells", "target": target, "times": {}, "best": None}
+    pts = {s: [(t, m) for _, t, m in sorted(c)] for s, c in curves.items()}
+    if target is None:
+        target = max(min(m for _, m in p) for p in pts.values())
+    times = {s: time_to_mse(p, target) for s, p in pts.items()}
+    reached = {s: t for s, t in times.items() if t is not None}
+    if not reached:
+        return {"text": f"{scene}: no sampler reaches MSE {target:.3g}", "target": target,
+                "times": times, "best": None}
+    best = min(reached, key=reached.get)
+    rest = sorted((s for s in times if s != best),
+                  key=lambda s: (times[s] is None, times[s] or 0))
+    others = ", ".join(f"{s} {times[s]:.3g} s (x{times[s] / reached[best]:.2f})"
+                       if times[s] is not None else f"{s} does not reach it" for s in rest)
+    text = (f"{scene}: {best} reaches MSE {target:.3g} fastest, {reached[best]:.3g} s per "
+            f"render" + (f"; {others}" if others else ""))
+    return {"text": text, "target": target, "times": times, "best": best}
 
 
 def pixel_study(out: Path, scenes=tuple(rd.SCENES), spps=(1, 4, 16, 64, 256), seeds: int = 4,
                 res: int = 128, samplers=SAMPLERS, bias_renders: int = 16, images: bool = False,
-                progress: bool = True) -> tuple[list[dict], dict]:
-    """Render, measure, chart; returns the CSV rows and the bias check (z-scores)."""
-    rd.use_variant()
-    rows: list[dict] = []
-    spectra: dict = {}
-    total = len(scenes) * len(samplers) * len(spps) * seeds
-    bar = tqdm(total=total, desc="pixel study", disable=not progress)
-    for scene_name in scenes:
-        ref = reference(out, scene_name, res, progress)
-        for label in samplers:
-            scene = rd.load_scene(scene_name, label, spps[0], res)
-            for spp in spps:
-                scene.sensors()[0].sampler().set_sample_count(spp)
-                if rd.actual_spp(scene) != spp:       # e.g. orthogonal: prime squares only
-                    bar.update(seeds)
-                    continue
-                rd.render(scene, spp, seed=SEED_STRIDE * 255)     # warm-up: kernel compile
-                for k in range(seeds):
-                    img, sec = rd.render(scene, spp, seed=1 + SEED_STRIDE * k)
-                    err = img - ref
-                    rows.append({"scene": scene_name, "sampler": label, "spp": spp, "seed": k,
-                                 "mse": float(np.mean(err ** 2)), "seconds": sec})
-                    if k == 0 and spp == 16 and (label in ("independent", "multijitter")
-                                                    or label.startswith("trihex")):
-                        spectra[(scene_name, label)] = radial_error_spectrum(err)
-                        if images:
-                            save_png(out / "images" / f"{scene_name}_{label}_16spp.png", img)
-                    bar.update(1)
-        if images:
-            save_png(out / "images" / f"{scene_name}_reference.png", ref)
-    bar.close()
-    bias = {}
-    if bias_renders > 1 and "trihex" in samplers:
-        bias = {name: bias_check(out, name, res, renders=bias_renders, progress=progress)
-                for name in scenes}
-    save_csv(out / "pixel.csv", ["scene", "sampler", "spp", "seed", "mse", "seconds"],
-             [[r["scene"], r["sampler"], r["spp"], r["seed"], f"{r['mse']:.6e}",
-               f"{r['seconds']:.4f}"] for r in rows])
-    summary = {"mean": summarize(rows), "bias": bias}
-    (out / "pixel_summary.json").write_text(json.dumps(summary, indent=1))
-    charts(out, rows, spectra, scenes)
-    return rows, bias
+                progress: bool = True, **kwargs) -> tuple[list[dict], dict]:
+    """The study of project scenes at res x res (as before); returns the rows and the bias
+    checks. ``kwargs`` go to ``run_study`` (ref_spp, workers, scheduler, target_mse)."""
+    specs = scene_specs(names=scenes, res=(res, None))
+    st = run_study(out, specs, samplers=samplers, spps=spps, seeds=seeds,
+                   bias_renders=bias_renders, images=images, progress=progress, **kwargs)
+    return st.rows, st.bias
 
 
 def bias_check(out: Path, scene_name: str, res: int, renders: int = 16, spp: int = 16,
@@ -146,16 +573,8 @@ def bias_check(out: Path, scene_name: str, res: int, renders: int = 16, spp: int
     scene = rd.load_scene(scene_name, sampler, spp, res, **(params or {}))
     imgs = []
     for k in tqdm(range(renders), desc=f"bias {scene_name}", disable=not progress, leave=False):
-        imgs.append(rd.render(scene, spp, seed=(1 << 31) + SEED_STRIDE * k)[0])
-    imgs = np.stack(imgs)
-    means = imgs.mean(axis=(1, 2, 3))
-    z_img = (means.mean() - ref.mean()) / (means.std(ddof=1) / np.sqrt(renders))
-    se = imgs.std(axis=0, ddof=1) / np.sqrt(renders)
-    ok = se > 0
-    zp = np.abs(imgs.mean(axis=0) - ref)[ok] / se[ok]
-    return {"renders": renders, "spp": spp, "z_image": float(z_img),
-            "frac_pixels_3sigma": float(np.mean(zp > 3)), "mean": float(means.mean()),
-            "reference_mean": float(ref.mean())}
+        imgs.append(rd.render(scene, spp, seed=BIAS_SEED + SEED_STRIDE * k)[0])
+    return bias_stats(np.stack(imgs), ref, spp)
 
 
 def save_png(path: Path, img: np.ndarray) -> None:
@@ -179,7 +598,8 @@ def summarize(rows: list[dict]) -> dict:
                 "n": len(v)} for k, v in out.items()}
 
 
-def charts(out: Path, rows: list[dict], spectra: dict, scenes) -> None:
+def charts(out: Path, rows: list[dict], spectra: dict, scenes,
+           time_label: str = "seconds (llvm_ad_rgb, 2 threads)", spectrum_spp: int = 16) -> None:
     from trihex.studies.figures import save_figure
     summ = summarize(rows)
     labels = sorted({r["sampler"] for r in rows}, key=lambda s: (list(COLORS).index(s)
@@ -208,8 +628,8 @@ def charts(out: Path, rows: list[dict], spectra: dict, scenes) -> None:
         ax_spp.set_title(f"{scene_name}: MSE vs spp")
         ax_spp.set_xlabel("samples per pixel")
         ax_t.set_title("MSE vs render time")
-        ax_t.set_xlabel("seconds (llvm_ad_rgb, 2 threads)")
-        ax_s.set_title("error image spectrum, 16 spp")
+        ax_t.set_xlabel(time_label, fontsize=8)
+        ax_s.set_title(f"error image spectrum, {spectrum_spp} spp")
         ax_s.set_xlabel("frequency (cycles / pixel)")
         for ax in (ax_spp, ax_t):
             ax.set_ylabel("MSE")
