@@ -3,6 +3,7 @@ tables memory-mapped from it with the same content, and lazily unpacked offsets.
 import numpy as np
 import pytest
 
+from trihex import cache as tc
 from trihex import tablefile as tf
 from trihex.runtime.lut import COLUMNS, load_lut
 
@@ -16,50 +17,50 @@ def cache(tmp_path, monkeypatch):
 
 def test01_roundtrip_mmap_and_memory(cache):
     a = np.arange(1000, dtype=np.float32).reshape(10, 100)
-    path = tf.cache_store("t", {"x": 1}, a)
+    path = tc.cache_store("t", {"x": 1}, a)
     assert path is not None and path.parent == cache
     for mmap in (False, True):
-        b = tf.cache_load("t", {"x": 1}, mmap=mmap)
+        b = tc.cache_load("t", {"x": 1}, mmap=mmap)
         assert b.dtype == a.dtype and np.array_equal(a, b)
     assert not list(cache.glob("*.tmp"))
 
 
 def test02_foreign_or_corrupt_entries_are_never_used(cache):
     a = np.arange(100, dtype=np.int64)
-    path = tf.cache_store("t", {"x": 1}, a)
-    assert tf.cache_load("t", {"x": 2}) is None                 # other key
-    assert tf.cache_load("u", {"x": 1}) is None                 # other kind
+    path = tc.cache_store("t", {"x": 1}, a)
+    assert tc.cache_load("t", {"x": 2}) is None                 # other key
+    assert tc.cache_load("u", {"x": 1}) is None                 # other kind
     data = bytearray(path.read_bytes())
     data[-3] ^= 0xFF                                            # one flipped byte
     path.write_bytes(bytes(data))
-    assert tf.cache_load("t", {"x": 1}) is None and tf.cache_load("t", {"x": 1}, mmap=True) is None
+    assert tc.cache_load("t", {"x": 1}) is None and tc.cache_load("t", {"x": 1}, mmap=True) is None
     path.write_bytes(bytes(data[:-8]))                          # truncated
-    assert tf.cache_load("t", {"x": 1}) is None
+    assert tc.cache_load("t", {"x": 1}) is None
     path.write_bytes(b"garbage")
-    assert tf.cache_load("t", {"x": 1}) is None
-    tf.cache_store("t", {"x": 1}, a)                            # rebuilt entry replaces it
-    assert np.array_equal(tf.cache_load("t", {"x": 1}), a)
+    assert tc.cache_load("t", {"x": 1}) is None
+    tc.cache_store("t", {"x": 1}, a)                            # rebuilt entry replaces it
+    assert np.array_equal(tc.cache_load("t", {"x": 1}), a)
 
 
 def test03_location_and_off_switch(tmp_path, monkeypatch):
     monkeypatch.delenv("TRIHEX_CACHE_DIR", raising=False)
     monkeypatch.delenv("TRIHEX_CACHE", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert tf.cache_dir() == tmp_path / "xdg" / "trihex"
+    assert tc.cache_dir() == tmp_path / "xdg" / "trihex"
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    assert tf.cache_dir() == tmp_path / "home" / ".cache" / "trihex"
+    assert tc.cache_dir() == tmp_path / "home" / ".cache" / "trihex"
     monkeypatch.setenv("TRIHEX_CACHE", "0")
-    assert tf.cache_dir() is None
-    assert tf.cache_store("t", {"x": 1}, np.zeros(3)) is None
-    assert tf.cache_load("t", {"x": 1}) is None
+    assert tc.cache_dir() is None
+    assert tc.cache_store("t", {"x": 1}, np.zeros(3)) is None
+    assert tc.cache_load("t", {"x": 1}) is None
 
 
 def test04_unwritable_cache_is_silent(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     monkeypatch.setenv("TRIHEX_CACHE_DIR", str(blocker / "sub"))
-    assert tf.cache_store("t", {"x": 1}, np.zeros(3)) is None
+    assert tc.cache_store("t", {"x": 1}, np.zeros(3)) is None
 
 
 def test05_mapped_table_equals_the_zip(cache):

@@ -49,11 +49,11 @@ def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "s
     the cut edges of a planar patch meet: of ``candidates(spp)`` x sets placements, the
     sets with the lowest toroidal edge energy are kept.
 
-    Banks are cached in the process and on disk (``trihex.tablefile.cache_dir``), keyed by
+    Banks are cached in the process and on disk (``trihex.cache.cache_dir``), keyed by
     the table's checksum, the arguments and :data:`BANK_VERSION`.
     """
     from trihex.runtime.lut import load_lut
-    from trihex.tablefile import cache_load, cache_store
+    from trihex.cache import cache_load, cache_store
     lut = load_lut(table)
     key = {"table_checksum": lut.meta.get("checksum"),
            "tiling_checksum": lut.tiling.meta.get("checksum"),

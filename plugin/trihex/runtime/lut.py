@@ -20,8 +20,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from trihex.tablefile import (TableError, cache_load, cache_store, load_table_mapped,
-                              table_array)
+from trihex.cache import cache_load, cache_store
+from trihex.tablefile import TableError, load_table_mapped, table_array
 from trihex.runtime.tiling import Tiling, load_tiling
 from trihex.resources import resolve_table
 

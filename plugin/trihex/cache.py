@@ -1,0 +1,129 @@
+"""The per-user cache of derived arrays (point banks, uncompressed table members).
+
+Arrays computed from a table are stored under :func:`cache_dir`, each entry one file holding
+its full key, dtype, shape and a CRC-32 of its bytes. An entry whose key, size or CRC does
+not match is rebuilt, never used; entries are written atomically, so concurrent processes
+at worst both build one. ``$TRIHEX_CACHE_DIR`` moves the cache, ``TRIHEX_CACHE=0`` turns it
+off.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from trihex.fileio import publish
+
+#: Version of the cache entry layout (part of every entry's key).
+CACHE_VERSION = 1
+_MAGIC = b"TRIHEXC1"
+_ALIGN = 64
+_OFF = ("0", "off", "no", "false")
+
+
+def cache_dir() -> Path | None:
+    """The cache directory, or None when caching is off (``TRIHEX_CACHE=0``).
+
+    ``$TRIHEX_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/trihex``, else
+    ``~/.cache/trihex``. The directory is created on the first store.
+    """
+    if os.environ.get("TRIHEX_CACHE", "1").strip().lower() in _OFF:
+        return None
+    override = os.environ.get("TRIHEX_CACHE_DIR")
+    if override:
+        return Path(override)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "trihex"
+
+
+def _entry_path(root: Path, kind: str, key: dict) -> Path:
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:32]
+    return root / f"{kind}-{digest}.bin"
+
+
+def _crc(fh, nbytes: int) -> int:
+    crc, left = 0, nbytes
+    while left > 0:
+        chunk = fh.read(min(left, 1 << 22))
+        if not chunk:
+            return -1
+        crc = zlib.crc32(chunk, crc)
+        left -= len(chunk)
+    return crc
+
+
+def cache_load(kind: str, key: dict, mmap: bool = False) -> np.ndarray | None:
+    """The cached array for (kind, key), or None (cache off, absent, foreign or corrupt).
+
+    The whole entry is read and its CRC checked first; ``mmap=True`` then returns a
+    read-only memory map (pages are read as they are touched), else an array in memory.
+    """
+    root = cache_dir()
+    if root is None:
+        return None
+    path = _entry_path(root, kind, key)
+    full = dict(key, kind=kind, cache_version=CACHE_VERSION)
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(len(_MAGIC)) != _MAGIC:
+                return None
+            size = int.from_bytes(fh.read(8), "little")
+            if not 0 < size < 1 << 20:
+                return None
+            head = json.loads(fh.read(size))
+            if head.get("key") != full:
+                return None
+            dtype, shape = np.dtype(head["dtype"]), tuple(head["shape"])
+            nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+            offset = head["offset"]
+            if os.fstat(fh.fileno()).st_size != offset + nbytes:
+                return None
+            fh.seek(offset)
+            if mmap and nbytes:
+                if _crc(fh, nbytes) != head["crc32"]:
+                    return None
+                return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape)
+            data = fh.read(nbytes)
+            if len(data) != nbytes or zlib.crc32(data) != head["crc32"]:
+                return None
+            return np.frombuffer(bytearray(data), dtype=dtype).reshape(shape)
+    except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError):
+        return None
+
+
+def cache_store(kind: str, key: dict, array: np.ndarray) -> Path | None:
+    """Store an array for (kind, key) atomically; the entry's path, or None when the cache
+    is off or cannot be written (caching is an optimisation: failures are silent)."""
+    root = cache_dir()
+    if root is None:
+        return None
+    a = np.ascontiguousarray(array)
+    if a.dtype.hasobject:
+        raise TypeError("cache entries hold plain arrays")
+    full = dict(key, kind=kind, cache_version=CACHE_VERSION)
+    data = memoryview(a).cast("B") if a.size else b""
+    head = {"key": full, "dtype": a.dtype.str, "shape": list(a.shape),
+            "crc32": zlib.crc32(data)}
+    text = json.dumps(dict(head, offset=0), sort_keys=True).encode()
+    offset = -(-(len(_MAGIC) + 8 + len(text) + 16) // _ALIGN) * _ALIGN
+    text = json.dumps(dict(head, offset=offset), sort_keys=True).encode()
+    text += b" " * (offset - len(_MAGIC) - 8 - len(text))
+    path = _entry_path(root, kind, key)
+    tmp = None
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(_MAGIC + len(text).to_bytes(8, "little") + text)
+            fh.write(data)
+        publish(tmp, path)
+        return path
+    except OSError:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+        return None
