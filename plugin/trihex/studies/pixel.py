@@ -38,7 +38,7 @@ from trihex.fileio import save_csv, write_atomic  # noqa: E402
 from trihex.resources import scenes_dir  # noqa: E402
 from trihex.studies import cells, parallel, scenefile  # noqa: E402
 from trihex.studies import render as rd  # noqa: E402
-from trihex.studies.cells import SEED_STRIDE, radial_error_spectrum  # noqa: E402,F401
+from trihex.studies.cells import SEED_STRIDE  # noqa: E402  (re-exported for the envmap study)
 
 SAMPLERS = rd.BUILTIN_SAMPLERS + ("trihex",)
 REFERENCE_SAMPLER = "multijitter"
