@@ -99,31 +99,88 @@ def cache_load(kind: str, key: dict, mmap: bool = False) -> np.ndarray | None:
 def cache_store(kind: str, key: dict, array: np.ndarray) -> Path | None:
     """Store an array for (kind, key) atomically; the entry's path, or None when the cache
     is off or cannot be written (caching is an optimisation: failures are silent)."""
-    root = cache_dir()
-    if root is None:
-        return None
     a = np.ascontiguousarray(array)
     if a.dtype.hasobject:
         raise TypeError("cache entries hold plain arrays")
-    full = dict(key, kind=kind, cache_version=CACHE_VERSION)
-    data = memoryview(a).cast("B") if a.size else b""
-    head = {"key": full, "dtype": a.dtype.str, "shape": list(a.shape),
-            "crc32": zlib.crc32(data)}
-    text = json.dumps(dict(head, offset=0), sort_keys=True).encode()
-    offset = -(-(len(_MAGIC) + 8 + len(text) + 16) // _ALIGN) * _ALIGN
-    text = json.dumps(dict(head, offset=offset), sort_keys=True).encode()
-    text += b" " * (offset - len(_MAGIC) - 8 - len(text))
-    path = _entry_path(root, kind, key)
-    tmp = None
-    try:
-        root.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(_MAGIC + len(text).to_bytes(8, "little") + text)
-            fh.write(data)
-        publish(tmp, path)
-        return path
-    except OSError:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
+    writer = CacheWriter.open(kind, key, a.dtype, a.shape)
+    if writer is None:
         return None
+    writer.write(memoryview(a).cast("B") if a.size else b"")
+    return writer.commit()
+
+
+class CacheWriter:
+    """An entry written piece by piece (the CRC as it goes), then published atomically by
+    :meth:`commit`; :meth:`abort` drops it. Writing errors make it silent: ``commit``
+    returns None then, as :func:`cache_store` does."""
+
+    def __init__(self, root: Path, path: Path, head: dict):
+        self.path, self.head, self.crc, self.size = path, head, 0, 0
+        self.tmp = self.fh = None
+        # the header is sized for the longest CRC and rewritten with the real one at commit
+        self.offset = -(-(len(_MAGIC) + 8 + len(self._text(0xFFFFFFFF, 10 ** 12)) + 16)
+                        // _ALIGN) * _ALIGN
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+            fd, self.tmp = tempfile.mkstemp(dir=root, prefix=f".{path.name}.", suffix=".tmp")
+            self.fh = os.fdopen(fd, "wb")
+            self.fh.seek(self.offset)
+        except OSError:
+            self.abort()
+
+    @classmethod
+    def open(cls, kind: str, key: dict, dtype, shape) -> "CacheWriter | None":
+        """A writer for (kind, key) of an array of ``dtype`` and ``shape``; None when the
+        cache is off."""
+        root = cache_dir()
+        if root is None:
+            return None
+        full = dict(key, kind=kind, cache_version=CACHE_VERSION)
+        head = {"key": full, "dtype": np.dtype(dtype).str, "shape": [int(x) for x in shape]}
+        return cls(root, _entry_path(root, kind, key), head)
+
+    def _text(self, crc: int, offset: int) -> bytes:
+        return json.dumps(dict(self.head, crc32=crc, offset=offset), sort_keys=True).encode()
+
+    def write(self, data) -> None:
+        if self.fh is None:
+            return
+        self.crc = zlib.crc32(data, self.crc)
+        self.size += len(data)
+        try:
+            self.fh.write(data)
+        except OSError:
+            self.abort()
+
+    def commit(self) -> Path | None:
+        """Publish the entry (the array's bytes must all have been written); its path."""
+        if self.fh is None:
+            return None
+        expected = int(np.prod(self.head["shape"], dtype=np.int64)) * np.dtype(
+            self.head["dtype"]).itemsize
+        if self.size != expected:
+            self.abort()
+            raise ValueError(f"cache entry got {self.size} bytes, expected {expected}")
+        text = self._text(self.crc, self.offset)
+        text += b" " * (self.offset - len(_MAGIC) - 8 - len(text))
+        try:
+            self.fh.seek(0)
+            self.fh.write(_MAGIC + len(text).to_bytes(8, "little") + text)
+            self.fh.close()
+            self.fh = None
+            publish(self.tmp, self.path)
+            return self.path
+        except OSError:
+            self.abort()
+            return None
+
+    def abort(self) -> None:
+        if self.fh is not None:
+            try:
+                self.fh.close()
+            except OSError:
+                pass
+            self.fh = None
+        if self.tmp is not None and os.path.exists(self.tmp):
+            os.unlink(self.tmp)
+        self.tmp = None

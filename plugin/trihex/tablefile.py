@@ -5,7 +5,8 @@ version and a SHA-256 over every array (name, dtype, shape, bytes), checked at l
 :func:`table_array` checks one array's dtype, shape and values for the table's readers.
 
 :func:`load_table_mapped` keeps an uncompressed copy of a table's members in the cache
-(``trihex.cache``) and memory-maps it on later loads.
+(``trihex.cache``) and memory-maps it: the first load streams each member from the zip into
+its entry (checksummed on the way), later loads only check the entries' CRCs.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trihex.cache import cache_dir, cache_load, cache_store
+from trihex.cache import CacheWriter, cache_dir, cache_load, cache_store
 from trihex.errors import TrihexError
 from trihex.fileio import publish
 from trihex.resources import table_names, tables_dir
@@ -112,8 +113,10 @@ def load_table_mapped(path: str | os.PathLike, kind: str | None = None
     Once a table has been read and verified in full, its members are kept uncompressed in
     the cache (keyed by the table's checksum), and later loads memory-map them after
     checking each entry's CRC: only meta.json is read from the zip, and only the pages a
-    caller touches become resident. Without a usable cache entry this is ``load_table``
-    (arrays in memory) and the members are stored for next time.
+    caller touches become resident. Without usable entries the members are streamed from
+    the zip into new entries (:func:`_stream_to_cache`, verified against the table's
+    checksum before they are published) and mapped from there; with the cache off or
+    unwritable this is ``load_table`` (arrays in memory).
     """
     path = Path(path)
     _check_path(path)
@@ -134,11 +137,73 @@ def load_table_mapped(path: str | os.PathLike, kind: str | None = None
             arrays[name] = a
         else:
             return arrays, meta, True
+        arrays = _stream_to_cache(path, names, checksum)
+        if arrays is not None:
+            return arrays, meta, False
     arrays, meta = load_table(path, kind)
     if isinstance(checksum, str):
         for name, a in arrays.items():
             cache_store("member", {"table_checksum": checksum, "member": name}, a)
     return arrays, meta, False
+
+
+_STREAM_CHUNK = 1 << 22
+
+
+def _stream_to_cache(path: Path, names: list[str], checksum: str
+                     ) -> dict[str, np.ndarray] | None:
+    """Decompress every member straight into its cache entry, the table's SHA-256 (the
+    order and bytes of :func:`content_checksum`) computed as the bytes go by; the entries
+    are published only when it matches, then memory-mapped. No member is ever held whole
+    in memory. None (nothing published) when a member is not a plain C-order array or the
+    cache cannot be written: the caller reads the table in memory then."""
+    h = hashlib.sha256()
+    writers = []
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for name in names:
+                with zf.open(f"{name}.npy") as fh:
+                    version = np.lib.format.read_magic(fh)
+                    if version == (1, 0):
+                        shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+                    elif version == (2, 0):
+                        shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+                    else:
+                        return None
+                    if dtype.hasobject or (fortran and len(shape) > 1):
+                        return None
+                    w = CacheWriter.open("member", {"table_checksum": checksum, "member": name},
+                                         dtype, shape)
+                    if w is None or w.fh is None:
+                        return None
+                    writers.append(w)
+                    h.update(f"{name}|{dtype.str}|{shape}|".encode())
+                    while chunk := fh.read(_STREAM_CHUNK):
+                        h.update(chunk)
+                        w.write(chunk)
+                    if w.fh is None:                        # a write failed
+                        return None
+                    expected = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+                    if w.size != expected:
+                        raise ValueError(f"member {name} holds {w.size} bytes, expected "
+                                         f"{expected}")
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as exc:
+        raise TableError(f"table file {path} is truncated or corrupt ({exc}); {_FIX}") from None
+    finally:
+        if len(writers) < len(names) or h.hexdigest() != checksum:
+            for w in writers:
+                w.abort()
+    if h.hexdigest() != checksum:
+        raise TableError(f"table file {path} fails its checksum (corrupt); {_FIX}")
+    if any(w.commit() is None for w in writers):
+        return None
+    arrays = {}
+    for name in names:
+        a = cache_load("member", {"table_checksum": checksum, "member": name}, mmap=True)
+        if a is None:
+            return None
+        arrays[name] = a
+    return arrays
 
 
 def load_table(path: str | os.PathLike, kind: str | None = None) -> tuple[dict[str, np.ndarray], dict]:

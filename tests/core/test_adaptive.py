@@ -77,3 +77,23 @@ def test07_bad_callable_and_file(tmp_path):
     (tmp_path / "x.exr").write_bytes(b"not an exr")
     with pytest.raises(DensityError, match="cannot be read"):
         sample(100, density=tmp_path / "x.exr")
+
+
+@pytest.mark.parametrize("density", ["image", "callable"])
+def test08_blocks_and_threads_do_not_change_the_points(density, monkeypatch):
+    """Adaptive sets are computed in blocks of tiles on threads: the same bits for any block
+    size and thread count."""
+    from trihex.runtime import adaptive, parallel
+    from trihex.runtime.density import as_density
+    from trihex.runtime.lut import load_lut
+    lut = load_lut()
+    yy, xx = np.mgrid[0:64, 0:96] / 64.0
+    dens = as_density(np.where(xx > 0.4, 0.2 + yy, 0.0) if density == "image"
+                      else (lambda xy: 0.05 + xy[:, 0] ** 2))
+    monkeypatch.setattr(parallel, "THREADS", 1)
+    ref = [adaptive.sample_adaptive(n, dens, lut, seed=s) for n, s in ((20000, 0), (3000, 5))]
+    for chunk, threads in ((512, 3), (4096, 2)):
+        monkeypatch.setattr(adaptive, "CHUNK", chunk)
+        monkeypatch.setattr(parallel, "THREADS", threads)
+        for (n, s), p in zip(((20000, 0), (3000, 5)), ref):
+            assert np.array_equal(adaptive.sample_adaptive(n, dens, lut, seed=s), p)

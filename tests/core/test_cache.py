@@ -92,3 +92,38 @@ def test06_packed_lut_reads_the_same_entries():
     assert np.array_equal(packed_look, full.reshape(-1)[flat])
     by_col = full[:, :COLUMNS, :].transpose(0, 2, 1) + rules.child_position[lut.row_type][:, None, :COLUMNS]
     assert np.array_equal(packed_pos, by_col[rows, col])
+
+
+def test07_first_load_streams_into_the_cache_and_checks_the_table(cache, tmp_path,
+                                                                  monkeypatch):
+    """A fresh cache is filled member by member from the zip; a table that fails its
+    checksum is refused and leaves no entries (nor temp files) behind."""
+    import zipfile
+    from trihex.resources import resolve_table
+    path = resolve_table("blue-type")
+    arrays, meta = tf.load_table(path, kind="lut")
+    first, _, cached = tf.load_table_mapped(path, kind="lut")
+    assert not cached and sorted(first) == sorted(arrays)
+    for name, a in arrays.items():
+        assert isinstance(first[name], np.memmap) and np.array_equal(first[name], a)
+        assert first[name].dtype == a.dtype
+    entries = sorted(cache.glob("member-*.bin"))
+    assert len(entries) == len(arrays) and not list(cache.glob(".*"))
+    with zipfile.ZipFile(path) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    bad = tmp_path / "tampered.npz"
+    with zipfile.ZipFile(bad, "w") as zf:
+        for n, b in members.items():
+            if n == "offsets.npy":
+                b = b[:-8] + np.float64(0.25).tobytes()
+            zf.writestr(n, b)
+    fresh = tmp_path / "c2"                       # entries are keyed by the claimed checksum
+    monkeypatch.setenv("TRIHEX_CACHE_DIR", str(fresh))
+    with pytest.raises(tf.TableError, match="checksum"):
+        tf.load_table_mapped(bad, kind="lut")
+    assert not fresh.exists() or not list(fresh.iterdir())
+    trunc = tmp_path / "trunc.npz"
+    trunc.write_bytes(path.read_bytes()[: path.stat().st_size * 2 // 3])
+    with pytest.raises(tf.TableError, match="truncated or corrupt"):
+        tf.load_table_mapped(trunc, kind="lut")
+    assert not list(fresh.iterdir())

@@ -66,3 +66,51 @@ def test07_state_propagation_matches_type_keys():
             assert np.array_equal(sample(n, seed=seed, table=as_states), sample(n, seed=seed, table=blue))
             assert np.array_equal(sample(n, seed=seed, table=as_states, density=lambda xy: xy[:, 0]),
                                   sample(n, seed=seed, table=blue, density=lambda xy: xy[:, 0]))
+
+
+@pytest.mark.parametrize("table", ["blue", "blue-type", "raw"])
+def test08_blocks_and_threads_do_not_change_the_points(table, monkeypatch):
+    """Uniform sets are computed in blocks of parents on threads: the same bits for any block
+    size and thread count as one block of everything with no parent skipping the first pass
+    (the unblocked computation)."""
+    from trihex.runtime import parallel, uniform
+    lut = load_lut(table)
+    cases = [(3000, 0, 35.5), (12345, 4, 35.5), (20000, 1, None), (5, 2, 35.5)]
+    monkeypatch.setattr(uniform, "BLOCK", 1 << 30)
+    monkeypatch.setattr(parallel, "THREADS", 1)
+    with monkeypatch.context() as m:             # no parent skips the first pass
+        m.setattr(type(lut), "position_bound", lambda self, rules: np.inf)
+        ref = [sample_uniform(n, lut, seed=s, c=c, entries=True) for n, s, c in cases]
+    for block, threads in ((7, 3), (64, 2), (2048, 4)):
+        monkeypatch.setattr(uniform, "BLOCK", block)
+        monkeypatch.setattr(parallel, "THREADS", threads)
+        for (n, s, c), (p, e, a) in zip(cases, ref):
+            q, f, b = sample_uniform(n, lut, seed=s, c=c, entries=True)
+            assert np.array_equal(q, p) and np.array_equal(f, e) and a == b
+            assert np.array_equal(sample_uniform(n, lut, seed=s, c=c), p)
+
+
+@pytest.mark.parametrize("table", ["blue", "blue-type", "raw"])
+def test09_position_bound_bounds_every_entry(table):
+    lut = load_lut(table)
+    rules = lut.tiling.irregular
+    pos, folded = lut.position_table(rules)
+    if not folded:
+        pos = pos + rules.child_position[:, None, :36][lut.row_type if lut.row_type is not None
+                                                       else 0]
+    bound = lut.position_bound(rules)
+    assert np.abs(pos).max() <= bound < 2 * np.abs(pos).max() + 1e-6
+
+
+@pytest.mark.parametrize("table", ["blue", "blue-type"])
+def test10_column_table_is_part_of_the_position_table(table):
+    """Uniform sets read their two columns from a small table built from the packed offsets:
+    the very entries of the full position table."""
+    from trihex.runtime.lut import Lut, _load
+    from trihex.resources import resolve_table
+    path = resolve_table(table)
+    fresh = _load.__wrapped__(str(path), path.stat().st_mtime)       # nothing built yet
+    assert isinstance(fresh, Lut)
+    sub = fresh.column_table(fresh.tiling.irregular, 34, 36)
+    full, folded = load_lut(table).position_table(load_lut(table).tiling.irregular)
+    assert folded and np.array_equal(sub, full[:, 34:36])

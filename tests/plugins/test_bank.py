@@ -17,6 +17,20 @@ def cache(tmp_path, monkeypatch):
     bk.point_bank.cache_clear()
 
 
+def _energy_reference(points, k_max):
+    """The toroidal energy as first written (complex powers, full ky range, einsum): the
+    real-arithmetic half-plane form must select the same sets."""
+    kx = np.arange(0, k_max + 1)
+    ky = np.arange(-k_max, k_max + 1)
+    ex = np.exp(2j * np.pi * points[..., 0, None] * kx)
+    ey = np.exp(2j * np.pi * points[..., 1, None] * ky)
+    s = np.abs(np.einsum("cnk,cnl->ckl", ex, ey)) ** 2
+    k2 = kx[:, None] ** 2 + ky[None, :] ** 2
+    half = (kx[:, None] > 0) | ((kx[:, None] == 0) & (ky[None, :] > 0))
+    w = np.where(half & (k2 <= k_max ** 2), np.maximum(k2, 1) ** -1.5, 0.0)
+    return (s * w).sum(axis=(1, 2)) / points.shape[1] ** 2
+
+
 def _loop_bank(table, spp, sets, seed, projections):
     """The bank as it was built before batching: one sample_uniform call per placement."""
     lut = load_lut(table)
@@ -27,7 +41,7 @@ def _loop_bank(table, spp, sets, seed, projections):
         cand = bk.latinize(cand)
     if factor > 1:
         k_max = int(min(16, max(2, 2 * np.sqrt(spp))))
-        cand = cand[np.sort(np.argsort(bk.toroidal_energy(cand, k_max), kind="stable")[:sets])]
+        cand = cand[np.sort(np.argsort(_energy_reference(cand, k_max), kind="stable")[:sets])]
     return np.minimum(cand.astype(np.float32), np.float32(1) - np.float32(2.0 ** -24))
 
 
@@ -43,9 +57,27 @@ def test01_batched_sets_equal_one_call_per_seed(table, n):
 
 
 @pytest.mark.parametrize("cfg", [("blue", 16, 32, 0, "stratified"), ("blue", 2, 16, 3, "trihex"),
-                                 ("blue-type", 64, 8, 7, "stratified"), ("blue", 1, 4, 0, "trihex")])
+                                 ("blue-type", 64, 8, 7, "stratified"), ("blue", 1, 4, 0, "trihex"),
+                                 ("blue", 3, 64, 1, "stratified"), ("blue", 100, 16, 2, "trihex"),
+                                 ("blue", 256, 16, 0, "stratified")])
 def test02_bank_equals_the_loop_build(cache, cfg):
     assert np.array_equal(bk.point_bank(*cfg), _loop_bank(*cfg))
+
+
+@pytest.mark.parametrize("spp", [1, 2, 3, 5, 16, 50, 64, 256])
+def test02b_energy_equals_the_complex_sum(spp):
+    k_max = int(min(16, max(2, 2 * np.sqrt(spp))))
+    rng = np.random.default_rng(spp)
+    pts = rng.random((40, spp, 2))
+    pts[:4] = bk.latinize(pts[:4])
+    pts[4, :, 0] = 0.0                           # degenerate sets: all on one line
+    pts[5] = 0.5
+    ref = _energy_reference(pts, k_max)
+    np.testing.assert_allclose(bk.toroidal_energy(pts, k_max), ref, rtol=1e-12, atol=0)
+    for batch in (1, 7):                         # batch-independent
+        e = np.concatenate([bk.toroidal_energy(pts[i:i + batch], k_max)
+                            for i in range(0, len(pts), batch)])
+        assert np.array_equal(e, bk.toroidal_energy(pts, k_max))
 
 
 def test03_cached_on_disk_and_rebuilt_when_bad(cache):

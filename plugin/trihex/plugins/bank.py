@@ -18,9 +18,90 @@ def toroidal_energy(points: np.ndarray, k_max: int) -> np.ndarray:
     Under a uniform random toroidal shift, the variance of the N-point mean of f is
     sum_{k != 0} |f_k|^2 |S(k)|^2 / N^2 with S(k) = sum_j exp(2 pi i k.x_j); |k|^-3 is the
     orientation-averaged power of a straight edge, so this is the expected squared error
-    on edge integrands up to a constant. S over the half-plane kx >= 0 is one batched
-    product of the per-point powers exp(2 pi i x)^kx and exp(2 pi i y)^ky.
+    on edge integrands up to a constant.
+
+    S is summed over the half-plane kx > 0 or (kx = 0, ky > 0) (S(-k) = conj S(k)) in real
+    arithmetic: with cx, sx = cos, sin(2 pi kx x) (angle-addition recurrence over kx) and
+    cy, sy likewise for ky >= 0 (y's negative frequencies are conjugates),
+    S(kx, +-ky) = (cx.cy -+ sx.sy) + i (sx.cy +- cx.sy), and all four products over the
+    points are one batched real matrix product. Energies
+    agree with the direct complex sum to a relative 1e-13 or so (test_bank pins the selected
+    sets against it).
     """
+    m = k_max + 1
+
+    def trig(v: np.ndarray) -> np.ndarray:
+        """(C, N) coordinates -> (2m, C, N): cos(2 pi k v) for k = 0..k_max, then the sines,
+        by the angle-addition recurrence from k = 1 (error ~ k ulp; contiguous planes)."""
+        out = np.empty((2 * m,) + v.shape)
+        cos, sin = out[:m], out[m:]
+        ph = 2.0 * np.pi * v
+        cos[0], sin[0] = 1.0, 0.0
+        np.cos(ph, out=cos[1])
+        np.sin(ph, out=sin[1])
+        c1, s1 = cos[1], sin[1]
+        tmp = np.empty_like(ph)
+        for j in range(2, m):
+            np.multiply(cos[j - 1], c1, out=cos[j])
+            cos[j] -= np.multiply(sin[j - 1], s1, out=tmp)
+            np.multiply(sin[j - 1], c1, out=sin[j])
+            sin[j] += np.multiply(cos[j - 1], s1, out=tmp)
+        return out
+
+    tx = trig(points[..., 0])
+    ty = trig(points[..., 1])
+    prod = np.matmul(tx.transpose(1, 0, 2), ty.transpose(1, 2, 0))     # (C, 2m, 2m)
+    a, d = prod[:, :m, :m], prod[:, :m, m:]               # cx.cy, cx.sy
+    c, b = prod[:, m:, :m], prod[:, m:, m:]               # sx.cy, sx.sy
+    w_plus, w_minus = _energy_weights(k_max)
+    e = np.einsum("ckl,kl->c", (a - b) ** 2 + (c + d) ** 2, w_plus)
+    e += np.einsum("ckl,kl->c", (a + b) ** 2 + (c - d) ** 2, w_minus)
+    return e / points.shape[1] ** 2
+
+
+@lru_cache(maxsize=32)
+def _energy_weights(k_max: int) -> tuple[np.ndarray, np.ndarray]:
+    """|k|^-3 weights (kx, ky >= 0) of S(kx, ky) and S(kx, -ky) over the half-plane."""
+    kx = np.arange(0, k_max + 1)[:, None]
+    ky = np.arange(0, k_max + 1)[None, :]
+    k2 = kx ** 2 + ky ** 2
+    w = np.where(k2 <= k_max ** 2, np.maximum(k2, 1) ** -1.5, 0.0)
+    w_plus = np.where((ky > 0) | (kx > 0), w, 0.0)       # (kx, ky): ky > 0, or ky = 0 < kx
+    w_minus = np.where((ky > 0) & (kx > 0), w, 0.0)      # (kx, -ky): kx > 0 < ky
+    return w_plus, w_minus
+
+
+def lowest_energy(cand: np.ndarray, sets: int, k_max: int) -> np.ndarray:
+    """Sorted indices of the ``sets`` candidates (C, N, 2) of lowest toroidal energy, ties
+    to the lower index: the selection of :func:`toroidal_energy_complex` (the bank's
+    definition, its rounding included), found with the faster :func:`toroidal_energy`.
+
+    The two energies differ by ~1e-15 relative, so only candidates within a band of 1e-10
+    around the threshold (the sets-th smallest energy) can rank differently; the complex
+    form decides among those. Many candidates share the band only for sets with
+    mathematically equal energies (mirror images, repeated latinized sets at tiny spp).
+    """
+    batch = max(1, (1 << 22) // (cand.shape[1] * 4 * (k_max + 1)))
+    energy = np.concatenate([toroidal_energy(cand[i:i + batch], k_max)
+                             for i in range(0, len(cand), batch)])
+    if sets >= len(energy):
+        return np.arange(len(energy))
+    t = np.partition(energy, sets - 1)[sets - 1]
+    w_plus, w_minus = _energy_weights(k_max)
+    tol = 1e-10 * t + 1e-12 * k_max * float(w_plus.sum() + w_minus.sum())
+    below = np.flatnonzero(energy < t - tol)
+    band = np.flatnonzero(np.abs(energy - t) <= tol)
+    step = max(1, (1 << 21) // (cand.shape[1] * 3 * k_max))
+    exact = np.concatenate([toroidal_energy_complex(cand[band[i:i + step]], k_max)
+                            for i in range(0, len(band), step)])
+    pick = band[np.argsort(exact, kind="stable")[:sets - len(below)]]
+    return np.sort(np.concatenate([below, pick]))
+
+
+def toroidal_energy_complex(points: np.ndarray, k_max: int) -> np.ndarray:
+    """:func:`toroidal_energy` as first written (complex powers over the full ky range, one
+    einsum): the reference whose rounding decides near-ties in :func:`lowest_energy`, so
+    banks stay those of :data:`BANK_VERSION` 1. Per set, independent of the batch."""
     kx = np.arange(0, k_max + 1)
     ky = np.arange(-k_max, k_max + 1)
     ex = np.exp(2j * np.pi * points[..., 0, None] * kx)                          # (C, N, K+1)
@@ -83,11 +164,7 @@ def build_bank(lut, spp: int, sets: int, seed: int, projections: str = "stratifi
     if projections == "stratified":
         cand = latinize(cand)
     if factor > 1:
-        k_max = int(min(16, max(2, 2 * np.sqrt(spp))))
-        batch = max(1, (1 << 21) // (spp * 3 * k_max))
-        energy = np.concatenate([toroidal_energy(cand[i:i + batch], k_max)
-                                 for i in range(0, len(cand), batch)])
-        cand = cand[np.sort(np.argsort(energy, kind="stable")[:sets])]
+        cand = cand[lowest_energy(cand, sets, int(min(16, max(2, 2 * np.sqrt(spp)))))]
     out = cand.astype(np.float32)
     # float32 rounding may map x < 1 to 1.0: keep the half-open square
     np.minimum(out, np.float32(1.0) - np.float32(2.0 ** -24), out=out)

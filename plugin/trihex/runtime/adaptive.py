@@ -22,6 +22,7 @@ import numpy as np
 from trihex.runtime import hexlattice as hx
 from trihex.runtime.density import Density
 from trihex.runtime.lut import COLUMNS, Lut
+from trihex.runtime.parallel import map_blocks
 from trihex.runtime.tiling import TILE_REACH, _in_window, place
 from trihex.runtime.uniform import _NEED, _SLACK
 
@@ -41,14 +42,22 @@ def _unit_xy(u: np.ndarray) -> np.ndarray:
 def _inside(u: np.ndarray, density: Density) -> np.ndarray:
     """(M, 2) float64 points of complex unit positions ``u`` that lie in [0,1)^2 and (unless
     the density is positive everywhere) where the density is > 0."""
-    xy = u.view(np.float64).reshape(-1, 2)           # (re, im) pairs: no copy
-    pts = xy[(u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)]
+    v = u.view(np.float64)                           # (re, im) pairs: no copy
+    ok = v >= 0
+    ok &= v < 1
+    ok = ok.reshape(-1, 2)
+    pts = u.take(np.flatnonzero(ok[:, 0] & ok[:, 1])).view(np.float64).reshape(-1, 2)
     return pts if density.positive else pts[density.evaluate(pts) > 0]
 
 
 def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                     max_level: int = MAX_LEVEL) -> np.ndarray:
-    """Points in [0,1)^2 with density proportional to ``density`` and expected count n."""
+    """Points in [0,1)^2 with density proportional to ``density`` and expected count n.
+
+    Per-tile work runs in blocks on threads (``trihex.runtime.parallel``; results joined in
+    block order, so the points do not depend on the thread count); a density callable is
+    always called from the calling thread only.
+    """
     rules = lut.tiling.irregular
     rng = np.random.default_rng(seed)
     s0 = _SLACK * _NEED / rules.root_radius
@@ -61,46 +70,64 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
               if lut.state_trans is not None else types.copy())
     slot = np.zeros(1, np.int64)
     pslot = np.zeros(1, np.int64)
+    child_pos = rules.child_position.reshape(-1)                            # (T * 37,)
     out = []
     for level in range(max_level + 1):
         if len(types) == 0:
             break
         area = area0 / _LAM ** level
         half = 0.5 * np.sqrt(area / _LAM)                                   # child footprint
+        reach_l = TILE_REACH * s0 / 37.0 ** (level / 2) + half
+
         # one max-pyramid bound per tile (its limit region plus a child box) decides
         # refinement; children are only looked at in final tiles, in chunks
-        pu = pl.to_unit(hx.to_complex(anchors) + rules.centroid[types], level)
-        bound = density.box_max(_unit_xy(pu), TILE_REACH * s0 / 37.0 ** (level / 2) + half)
-        cmax = (rho_scale * area) * bound
+        def tile_bound(sl: slice) -> np.ndarray:
+            pu = pl.to_unit(hx.to_complex(anchors[sl]) + rules.centroid[types[sl]], level)
+            return (rho_scale * area) * density.box_max(_unit_xy(pu), reach_l)
+
+        serial = not density.thread_safe         # a user's callable: one thread
+        cmax = np.concatenate(map_blocks(tile_bound, len(types), CHUNK, serial=serial))
         final = (cmax <= COLUMNS) | (level == max_level)
         f_all = np.nonzero(final & (cmax > 0))[0]
-        for c in range(0, len(f_all), CHUNK):
-            f = f_all[c:c + CHUNK]
+
+        def final_tiles(sl: slice) -> np.ndarray:
+            f = f_all[sl]
             # child i can be kept only if i < rho_i <= cmax: look at those children only
             need = np.minimum(np.ceil(cmax[f]), _LAM).astype(np.int64)
             ti = np.repeat(np.arange(len(f)), need)
             si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
+            tf = types[f]
             kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
-                  + rules.child_position[types[f][ti], si])
+                  + child_pos.take(tf[ti] * _LAM + si))
             rho = (rho_scale * area) * density.box_mean(_unit_xy(pl.to_unit(kz, level + 1)),
                                                         half)
             frac = slot[f] / _LAM + pslot[f] / _LAM ** 2
             keep = si + frac[ti] < np.minimum(rho, COLUMNS)
-            column = np.clip(np.bincount(ti[keep], minlength=len(f)) - 1, 0, COLUMNS - 1)
-            tk, sk = ti[keep], si[keep]
-            out.append(_inside(pl.to_unit(kz[keep] + lut.lookup(states[f[tk]], sk,
-                                                                 column[tk]), level + 1),
-                               density))
+            kept = np.flatnonzero(keep)
+            tk, sk = ti.take(kept), si.take(kept)
+            column = np.clip(np.bincount(tk, minlength=len(f)) - 1, 0, COLUMNS - 1)
+            return _inside(pl.to_unit(kz.take(kept) + lut.lookup(states[f].take(tk), sk,
+                                                                 column.take(tk)), level + 1),
+                           density)
+
+        out.extend(map_blocks(final_tiles, len(f_all), CHUNK, serial=serial))
         go = np.nonzero(~final)[0]
         if len(go) == 0:
             break
-        kids, ktypes = rules.subdivide(anchors[go], types[go])
-        kid_state = (lut.state_trans[states[go]].ravel() if lut.state_trans is not None
-                     else ktypes)
         reach = TILE_REACH * s0 / 37.0 ** ((level + 1) / 2)
-        alive = _in_window(pl.to_unit(hx.to_complex(kids) + rules.centroid[ktypes], level + 1),
-                           reach)
-        anchors, types, states = kids[alive], ktypes[alive], kid_state[alive]
-        pslot = np.repeat(slot[go], _LAM)[alive]
-        slot = np.tile(np.arange(_LAM), len(go))[alive]
+
+        def children(sl: slice) -> tuple:
+            g = go[sl]
+            kids, ktypes = rules.subdivide(anchors[g], types[g])
+            kid_state = (lut.state_trans[states[g]].ravel() if lut.state_trans is not None
+                         else ktypes)
+            alive = np.flatnonzero(_in_window(
+                pl.to_unit(hx.to_complex(kids) + rules.centroid[ktypes], level + 1), reach))
+            return (kids[alive], ktypes.take(alive), kid_state.take(alive),
+                    np.repeat(slot[g], _LAM).take(alive),
+                    np.tile(np.arange(_LAM), len(g)).take(alive))
+
+        parts = map_blocks(children, len(go), CHUNK // 4, serial=serial)
+        anchors, types, states, pslot, slot = (np.concatenate([p[i] for p in parts])
+                                               for i in range(5))
     return np.concatenate(out) if out else np.zeros((0, 2))

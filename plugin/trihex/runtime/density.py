@@ -95,6 +95,7 @@ class Density:
     box_mean: BoxQuery
     positive: bool = False                 # > 0 everywhere (no zero-density region to drop)
     exact_bound: bool = False              # box_max is a true upper bound (images)
+    thread_safe: bool = True               # may be evaluated from several threads at once
 
 
 def _pyramids(img: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -141,11 +142,23 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
         span = 2 * half * max(w, h)
         m = min(int(np.clip(np.floor(np.log2(max(span, 1.0))), 0, top)) + 1, top)
         mxa = maxes[m]                                       # cells >= box: 2x2 cover it
-        x0 = np.clip(((xy[:, 0] - half) * w).astype(np.int64) >> m, 0, mxa.shape[1] - 1)
-        x1 = np.clip(((xy[:, 0] + half) * w).astype(np.int64) >> m, 0, mxa.shape[1] - 1)
-        y0 = np.clip(((xy[:, 1] - half) * h).astype(np.int64) >> m, 0, mxa.shape[0] - 1)
-        y1 = np.clip(((xy[:, 1] + half) * h).astype(np.int64) >> m, 0, mxa.shape[0] - 1)
-        return np.maximum(np.maximum(mxa[y0, x0], mxa[y0, x1]), np.maximum(mxa[y1, x0], mxa[y1, x1]))
+        mh, mw = mxa.shape
+        flat_max = mxa.ravel()
+
+        def cell(v: np.ndarray, size: int) -> np.ndarray:    # clip of integers, in place
+            v >>= m
+            np.maximum(v, 0, out=v)
+            return np.minimum(v, size - 1, out=v)
+
+        x0 = cell(((xy[:, 0] - half) * w).astype(np.int64), mw)
+        x1 = cell(((xy[:, 0] + half) * w).astype(np.int64), mw)
+        y0 = cell(((xy[:, 1] - half) * h).astype(np.int64), mh)
+        y1 = cell(((xy[:, 1] + half) * h).astype(np.int64), mh)
+        y0 *= mw
+        y1 *= mw
+        out = np.maximum(flat_max.take(y0 + x0), flat_max.take(y0 + x1))
+        return np.maximum(out, np.maximum(flat_max.take(y1 + x0), flat_max.take(y1 + x1)),
+                          out=out)
 
     return Density(evaluate=evaluate, mean=float(img.mean()), name=name, box_max=box_max,
                    box_mean=box_mean, positive=bool(img.min() > 0), exact_bound=True)
@@ -172,7 +185,7 @@ def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> D
         return CALLABLE_MARGIN * table.box_max(xy, half + 1.0 / grid)
     return Density(evaluate=evaluate, mean=float(values.mean()),
                    name=getattr(fn, "__name__", "callable"), box_max=box_max,
-                   box_mean=lambda xy, half: evaluate(xy))
+                   box_mean=lambda xy, half: evaluate(xy), thread_safe=False)
 
 
 def as_density(density) -> Density:

@@ -9,8 +9,10 @@ type-keyed table, structural states (with ``state_trans``) for state-keyed ones.
 Tables come through the cache (``trihex.tablefile.load_table_mapped``): once verified, a
 table's members are memory-mapped, and a state-keyed table keeps its offsets packed
 (float16, slot <= column): samplers gather the entries they read
-(:meth:`Lut.positions`, :meth:`Lut.lookup`), and the unpacked complex ``offsets``
-(K x 37 x 36 x 16 bytes, 136 MB for the default table) is built only when asked for.
+(:meth:`Lut.positions`, :meth:`Lut.lookup`), uniform sets read the two columns they use
+from a small folded table (:meth:`Lut.column_table`, 7 MB for the default table), and the
+unpacked complex ``offsets`` (K x 37 x 36 x 16 bytes, 136 MB for the default table) and the
+full position table are built only when asked for.
 """
 from __future__ import annotations
 
@@ -96,6 +98,26 @@ class Lut:
             cache["table"] = by_col
         return cache["table"], cache["folded"]
 
+    def column_table(self, rules, lo: int, hi: int) -> np.ndarray | None:
+        """Columns lo..hi-1 of the folded :meth:`position_table` ((K, hi - lo, 36) complex,
+        the same values), built from the packed offsets without the full table when the
+        offsets are packed (cached); None when the table is not folded. Uniform sets read
+        two columns only, and a 7 MB table gathers much faster than the 133 MB one."""
+        cache = self.__dict__.setdefault("_cache", {})
+        key = ("columns", lo, hi)
+        if key not in cache:
+            if self._lazy and "table" not in cache:
+                sub = np.zeros((len(self.packed), hi - lo, COLUMNS), np.complex128)
+                for r in range(lo, hi):
+                    start = r * (r + 1) // 2
+                    sub[:, r - lo, :r + 1] = _complex(self.packed[:, start:start + r + 1])
+                sub += rules.child_position[self.row_type][:, None, :COLUMNS]
+                cache[key] = sub
+            else:
+                table, folded = self.position_table(rules)
+                cache[key] = np.ascontiguousarray(table[:, lo:hi]) if folded else None
+        return cache[key]
+
     def positions(self, rules, rows: np.ndarray, column: np.ndarray, types: np.ndarray
                   ) -> np.ndarray:
         """(P, 36) complex child positions + offsets (child-level units, relative to the
@@ -106,21 +128,51 @@ class Lut:
             self.position_table(rules)   # large calls touch most rows: one gather is faster
         if self._lazy and "table" not in cache:
             slots = np.arange(COLUMNS)
-            valid = slots <= column[:, None]
+            invalid = slots > column[:, None]
             idx = (rows * PACKED + column * (column + 1) // 2)[:, None] + slots
-            idx[~valid] = 0
-            off = self.packed.reshape(-1, 2)[idx].astype(np.float64)     # (P, 36, 2)
-            off[~valid] = 0.0
-            cp = rules.child_position[self.row_type[rows], :COLUMNS]
-            zz = np.empty(cp.shape, np.complex128)
-            np.add(off[..., 0], cp.real, out=zz.real)
-            np.add(off[..., 1], cp.imag, out=zz.imag)
+            np.copyto(idx, 0, where=invalid)
+            # one 4-byte gather per entry (its float16 pair), cast into the output, then
+            # (offset or 0) + child position per component
+            pairs = self._packed_pairs().take(idx).view(np.float16)
+            zz = np.empty(idx.shape, np.complex128)
+            np.copyto(zz.view(np.float64), pairs)
+            np.copyto(zz, 0, where=invalid)
+            zz += rules.child_position[:, :COLUMNS].take(self.row_type[rows], axis=0)
             return zz
         table, folded = self.position_table(rules)
         zz = table[rows, column]
         if not folded:
             zz += rules.child_position[types, :COLUMNS]
         return zz
+
+    def position_bound(self, rules) -> float:
+        """An upper bound of |child position + offset| over every entry of slots 0..35
+        (child-level units, relative to the parent's alpha * anchor): the largest over slots
+        of max |child position| + max |offset|, with slack for rounding (cached)."""
+        cache = self.__dict__.setdefault("_cache", {})
+        if "bound" not in cache:
+            off = np.zeros(SLOTS)
+            if self._lazy and len(self.packed):
+                # per entry, the largest |x| and |y| over rows (float16 bits without the sign
+                # order like the magnitudes): sqrt(x^2 + y^2) bounds every row's offset
+                bits = np.asarray(self.packed).view(np.uint16) & np.uint16(0x7FFF)
+                mx = bits.max(axis=0).view(np.float16).astype(np.float64)   # (666, 2)
+                mod = np.sqrt(np.square(mx).sum(axis=-1))
+                slot_of = np.concatenate([np.arange(r + 1) for r in range(COLUMNS)])
+                np.maximum.at(off, slot_of, mod)
+            elif self.offsets.size:
+                off = np.abs(self.offsets).max(axis=(0, 2))
+            cp = np.abs(rules.child_position).max(axis=0)
+            cache["bound"] = float((cp + off)[:COLUMNS].max()) * (1 + 1e-6) + 1e-9
+        return cache["bound"]
+
+    def _packed_pairs(self) -> np.ndarray:
+        """``packed`` as one uint32 per entry (its float16 (x, y) pair), a plain ndarray."""
+        cache = self.__dict__.setdefault("_cache", {})
+        if "pairs" not in cache:
+            p = np.ascontiguousarray(np.asarray(self.packed))
+            cache["pairs"] = p.reshape(-1, 2).view(np.uint32).reshape(-1)
+        return cache["pairs"]
 
     @property
     def fixed_orientation(self) -> bool:
@@ -132,12 +184,19 @@ class Lut:
         if self._lazy:
             column = np.asarray(column)
             slot = np.asarray(slot)
-            idx = self.key_of_state[parent_key] * PACKED + column * (column + 1) // 2 + slot
-            valid = slot <= column
-            off = self.packed.reshape(-1, 2)[np.where(valid, idx, 0)].astype(np.float64)
-            off[~valid] = 0.0
-            out = np.empty(off.shape[:-1], np.complex128)
-            out.real, out.imag = off[..., 0], off[..., 1]
+            idx = self.key_of_state[parent_key] * PACKED
+            idx += column * (column + 1) // 2
+            idx += slot
+            invalid = slot > column
+            any_invalid = bool(invalid.any())
+            if any_invalid:
+                idx[invalid] = 0
+            # one 4-byte gather per entry (its float16 pair), cast into the complex output
+            pairs = self._packed_pairs().take(idx).view(np.float16).reshape(idx.shape + (2,))
+            out = np.empty(idx.shape, np.complex128)
+            np.copyto(out.view(np.float64).reshape(idx.shape + (2,)), pairs)
+            if any_invalid:
+                out[invalid] = 0.0
             return out
         flat = self.key_of_state[parent_key] * (37 * COLUMNS)
         flat += slot * COLUMNS
@@ -211,6 +270,9 @@ _CHECKS = 1
 @lru_cache(maxsize=8)
 def _load(path: str, mtime: float) -> Lut:
     arrays, meta, cached = load_table_mapped(path, kind="lut")
+    # plain ndarray views of the memory maps (same pages): numpy's memmap subclass makes
+    # every gather from them about 3x slower
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
     tiling = load_tiling(meta.get("tiling_table", None) and resolve_table(meta["tiling_table"]))
     if meta.get("tiling_checksum") != tiling.meta.get("checksum"):
         raise TableError(f"table file {path} was built for another tiling table "

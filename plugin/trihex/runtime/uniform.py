@@ -16,10 +16,13 @@ the column of its final kept count (iterated until the selection is stable).
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from trihex.runtime import hexlattice as hx
 from trihex.runtime.lut import COLUMNS, Lut
+from trihex.runtime.parallel import run_shares
 from trihex.runtime.tiling import Placement, descend, descend_many, place
 
 #: Radius (unit-square units) the root's safe disc must reach: the square's circumradius.
@@ -74,6 +77,8 @@ def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | Non
     raise RuntimeError(f"could not place {n} points")
 
 
+#: Parents per block in :func:`_select`: a block's (P, 36) complex positions stay in cache.
+BLOCK = 2048
 def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
             root_state: int | None, entries: bool = False):
     """The n points of smallest dither key, each parent's offsets read in the column of
@@ -83,33 +88,121 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
     when s0 + frac < t: the n smallest keys are all kept children of slots < s0 plus the
     slot-s0 children of the parents with the smallest frac. The last subdivision is one
     complex broadcast per parent: alpha * anchor + (child position + LUT offset)[column].
+
+    Positions are computed in blocks of :data:`BLOCK` parents that stay in cache, shared
+    out to threads (``trihex.runtime.parallel``): a first pass keeps only which children
+    land in the square, and the final pass recomputes the kept ones (the same operations
+    per element, so the same bits) straight into the output. The first pass skips the
+    parents whose children all land inside whatever their column (``Lut.position_bound``
+    from the square's edges).
     """
     d = descend(rules, pl, level - 1, trans=lut.state_trans, root_state=root_state)
     frac = d.slot / _LAM + d.parent_slot / _LAM ** 2                       # (P,)
-    table, folded = lut.position_table(rules)                              # (K, 36, 36)
     rows = lut.key_of_state[d.states]
     a = pl.scale                                                           # level-L map
     base = (a * hx.to_complex(hx.mul_alpha(d.anchors)) + pl.shift)[:, None]
+    p_count = len(rows)
+    # the columns a fixed c can give (+-1 around it) from a small table, others from the full
+    lo = max(0, min(int(np.ceil(c - 1)) - 1, COLUMNS - 2))
+    sub = lut.column_table(rules, lo, lo + 2)                              # (K, 2, 36)
+    sub_flat = sub.reshape(-1, COLUMNS) if sub is not None else None
+    rows2 = rows * 2 - lo
+    full: list = []
+    full_lock = threading.Lock()
 
-    def place_rows(r: np.ndarray | slice, col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        zz = table[rows[r], col]
-        if not folded:
-            zz += rules.child_position[d.types[r], :COLUMNS]
+    def positions(r: np.ndarray | slice, col: np.ndarray, zbuf: np.ndarray) -> np.ndarray:
+        """Unit-square positions (m, 36) of the parents ``r`` (m <= BLOCK), in ``zbuf``: one
+        row gather from the position table (contiguous 36-vectors), then the affine map."""
+        out = zbuf[:len(col)]
+        if sub_flat is not None and (len(col) == 0 or (col.min() >= lo and col.max() <= lo + 1)):
+            zz = np.take(sub_flat, rows2[r] + col, axis=0, out=out, mode="clip")
+        else:
+            with full_lock:                                  # blocks may run on threads
+                if not full:
+                    full.append(lut.position_table(rules))                 # (K, 36, 36)
+            table, folded = full[0]
+            zz = np.take(table.reshape(-1, COLUMNS), rows[r] * COLUMNS + col, axis=0,
+                         out=out, mode="clip")
+            if not folded:
+                zz += rules.child_position[d.types[r], :COLUMNS]
         zz *= a
         zz += base[r]
-        v = zz.view(np.float64)                  # contiguous (re, im) pairs
-        ok = v >= 0
-        ok &= v < 1
-        ok = ok.reshape(zz.shape + (2,))
-        return zz, ok[..., 0] & ok[..., 1]
+        return zz
+
+    def place_rows(idx: np.ndarray | None, column: np.ndarray, inside: np.ndarray,
+                   start: int, stop: int) -> None:
+        """``inside`` (which children land in [0, 1)^2) of parents idx[start:stop] (None:
+        parents start:stop) at ``column``."""
+        m = min(BLOCK, stop - start)
+        zbuf = np.empty((m, COLUMNS), np.complex128)
+        ge0, lt1 = np.empty((m, 2 * COLUMNS), bool), np.empty((m, 2 * COLUMNS), bool)
+        out = np.empty((m, COLUMNS), bool)
+        for b in range(start, stop, BLOCK):
+            r = slice(b, min(b + BLOCK, stop))
+            if idx is not None:
+                r = idx[r]
+            k = len(column[r])
+            v = positions(r, column[r], zbuf).view(np.float64)    # contiguous (re, im) pairs
+            ok = np.greater_equal(v, 0, out=ge0[:k])
+            ok &= np.less(v, 1, out=lt1[:k])
+            ok = ok.reshape(k, COLUMNS, 2)
+            if idx is None:
+                np.logical_and(ok[..., 0], ok[..., 1], out=inside[r])
+            else:
+                inside[r] = np.logical_and(ok[..., 0], ok[..., 1], out=out[:k])
+
+    def place_all(idx: np.ndarray | None, column: np.ndarray, inside: np.ndarray) -> None:
+        run_shares(p_count if idx is None else len(idx), BLOCK,
+                   lambda start, stop: place_rows(idx, column, inside, start, stop))
+
+    def gather_kept(inside: np.ndarray, column: np.ndarray, counts: np.ndarray) -> np.ndarray:
+        """(n, 2) float64: the kept children's positions in the order of z[inside]
+        (``counts``: kept children per parent)."""
+        out = np.empty((n, 2), np.float64)
+        oc = out.view(np.complex128)[:, 0]
+        ends = np.cumsum(counts)
+
+        def work(start: int, stop: int) -> None:
+            zbuf = np.empty((min(BLOCK, stop - start), COLUMNS), np.complex128)
+            o = int(ends[start - 1]) if start else 0
+            for b in range(start, stop, BLOCK):
+                sl = slice(b, min(b + BLOCK, stop))
+                e = int(ends[sl.stop - 1])
+                if e > o:
+                    keep = np.flatnonzero(inside[sl])
+                    np.take(positions(sl, column[sl], zbuf).reshape(-1), keep, out=oc[o:e],
+                            mode="clip")
+                o = e
+
+        run_shares(p_count, BLOCK, work)
+        return out
+
+    # parents whose every child position (any column) lies well inside the square keep all
+    # children inside: only the others are placed in the first pass
+    reach = lut.position_bound(rules) * abs(a) * (1 + 1e-9) + 1e-12
+    b0 = base[:, 0]
+    interior = (b0.real > reach) & (b0.real < 1 - reach)
+    interior &= b0.imag > reach
+    interior &= b0.imag < 1 - reach
+    border = np.flatnonzero(~interior)
+
+    def place_changed(changed: np.ndarray, column: np.ndarray, inside: np.ndarray) -> None:
+        changed = changed[~interior[changed]]
+        if len(changed):
+            place_all(changed, column, inside)
 
     thr = c
     column = np.clip(np.ceil(thr - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
-    z, inside = place_rows(slice(None), column)
+    inside = np.empty((p_count, COLUMNS), bool)
+    inside[interior] = True
+    if len(border):
+        place_all(border, column, inside)
+    # frac is ordered like the integer key slot * 37 + parent slot (steps of 1/37^2, far
+    # above rounding, equal keys give equal frac): a stable sort by it is a radix sort
+    frac_key = (d.slot * _LAM + d.parent_slot).astype(np.int16)
     for _ in range(12):
         s0 = min(int(np.floor(thr)), COLUMNS - 1)
-        fixed = inside[:, :s0]
-        need = n - int(np.count_nonzero(fixed))
+        need = n - (int(np.count_nonzero(inside)) - int(np.count_nonzero(inside[:, s0:])))
         var = np.flatnonzero(inside[:, s0])
         if need < 0 or need > len(var):
             # jump to the slot where the n-th key falls (counts of inside children per slot)
@@ -121,23 +214,25 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
             new_col = np.clip(np.ceil(thr - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
             changed = np.flatnonzero(new_col != column)
             column = new_col
-            if len(changed):
-                z[changed], inside[changed] = place_rows(changed, column[changed])
+            place_changed(changed, column, inside)
             continue
-        chosen = var[np.argsort(frac[var], kind="stable")[:need]]
+        chosen = var[np.argsort(frac_key[var], kind="stable")[:need]]
         c_star = (s0 + frac[chosen].max() + 1e-12) if need else float(s0)  # final threshold
         new_col = np.clip(np.ceil(c_star - frac) - 1, 0, COLUMNS - 1).astype(np.int64)
         changed = np.flatnonzero(new_col != column)
         if len(changed) == 0:
             inside[:, s0:] = False                                         # keep slots < s0 ...
             inside[chosen, s0] = True                                      # ... and the chosen
-            pts = z[inside].view(np.float64).reshape(-1, 2)                # (re, im) pairs
+            counts = np.full(p_count, s0, np.int64)                       # interior parents:
+            counts[chosen] += 1                                            # slots < s0 + chosen
+            counts[border] = np.count_nonzero(inside[border], axis=1)
+            pts = gather_kept(inside, column, counts)
             if not entries:
                 return pts
             p, j = np.nonzero(inside)
             return pts, (rows[p] * _LAM + j) * COLUMNS + column[p]
         column = new_col
-        z[changed], inside[changed] = place_rows(changed, column[changed])
+        place_changed(changed, column, inside)
         thr = c_star
     return None
 

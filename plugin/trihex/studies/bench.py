@@ -20,25 +20,57 @@ def _best(fn, repeats: int) -> float:
     return best
 
 
+def _best_interleaved(fns, repeats: int) -> list[float]:
+    """Best time of each of ``fns``, run interleaved (drift on a shared machine hits all)."""
+    best = [np.inf] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            best[i] = min(best[i], _best(fn, 1))
+    return best
+
+
+def smooth(xy):
+    """The smooth test density 0.05 + x^2 (its name labels the adaptive rows)."""
+    return 0.05 + xy[:, 0] ** 2
+
+
 def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, repeats: int = 3,
-              density=None) -> list[dict]:
-    """Rows (mode, n, seconds, M points/s, numpy seconds, ratio to numpy)."""
+              density=None, bank_spps=(64, 256)) -> list[dict]:
+    """Rows (mode, n, seconds, M points/s, numpy seconds, ratio to numpy).
+
+    Uniform sampling and numpy's ``rng.random((n, 2))`` are timed interleaved. Adaptive rows
+    cover ``density`` and, when it is another density, the smooth callable 0.05 + x^2 too.
+    Bank rows time building the sampler's bank (256 sets, no cache) per spp in
+    ``bank_spps``; their n is the bank's point count."""
     lut = load_lut(table)
     sample(1000, table=lut)                       # warm caches (table load, cached arrays)
+    sample(sizes[-1], table=lut)                  # (the position table of large calls)
     rng = np.random.default_rng(0)
     rows = []
     for n in sizes:
-        t = _best(lambda: sample(n, seed=1, table=lut), repeats)
-        t_np = _best(lambda: rng.random((n, 2)), repeats)
+        t, t_np = _best_interleaved([lambda: sample(n, seed=1, table=lut),
+                                     lambda: rng.random((n, 2))], repeats)
         rows.append({"mode": "uniform", "n": n, "seconds": t, "mpts_per_s": n / t / 1e6,
                      "numpy_seconds": t_np, "speed_vs_numpy": t_np / t})
-    dens = as_density(density if density is not None else (lambda xy: 0.05 + xy[:, 0] ** 2))
-    for n in sizes[-2:]:
-        count = []
-        t = _best(lambda: count.append(len(sample(n, seed=1, table=lut, density=dens))), repeats)
-        rows.append({"mode": f"adaptive ({dens.name})", "n": n, "seconds": t,
-                     "mpts_per_s": count[-1] / t / 1e6, "numpy_seconds": np.nan,
-                     "speed_vs_numpy": np.nan})
+    denss = [as_density(density if density is not None else smooth)]
+    if density is not None:
+        denss.append(as_density(smooth))
+    for dens in denss:
+        sample(10 ** 4, seed=1, table=lut, density=dens)
+        for n in sizes[-2:]:
+            count = []
+            t = _best(lambda: count.append(len(sample(n, seed=1, table=lut, density=dens))),
+                      repeats)
+            rows.append({"mode": f"adaptive ({dens.name})", "n": n, "seconds": t,
+                         "mpts_per_s": count[-1] / t / 1e6, "numpy_seconds": np.nan,
+                         "speed_vs_numpy": np.nan})
+    if bank_spps:
+        from trihex.plugins.bank import build_bank
+        for spp in bank_spps:
+            t = _best(lambda: build_bank(lut, spp, 256, 0), 1)
+            rows.append({"mode": f"bank build ({spp} spp x 256 sets)", "n": spp * 256,
+                         "seconds": t, "mpts_per_s": spp * 256 / t / 1e6,
+                         "numpy_seconds": np.nan, "speed_vs_numpy": np.nan})
     n = sizes[-1]
     tracemalloc.start()
     pts = sample(n, seed=1, table=lut)
