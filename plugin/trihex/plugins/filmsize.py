@@ -8,6 +8,7 @@ or the scene in their local variables; the sampler looks for the sensor it belon
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
 
 def sample_grid(film, adjoint: bool = False) -> tuple[int, int]:
@@ -24,29 +25,63 @@ def sample_grid(film, adjoint: bool = False) -> tuple[int, int]:
     return w, h
 
 
-def _owner(value, sampler, mi):
-    """The sensor among ``value`` (a sensor or a scene) whose sampler is ``sampler``."""
+@dataclass(frozen=True)
+class FoundFilm:
+    """What the sampler learns from the sensor that owns it (see :func:`find_sensor_film`)."""
+    grid: tuple[int, int]        # the sample grid (``sample_grid``)
+    adjoint: bool                # an adjoint integrator (``ptracer``) renders it
+    box_filter: bool             # the film's reconstruction filter is the box (radius 1/2)
+    rfilter: str                 # the filter's class name, e.g. 'GaussianFilter'
+
+
+def _origins(sampler):
+    """``sampler`` and the samplers it was cloned from (a clone keeps a weak reference to
+    its original in ``origin``: ``ADIntegrator.prepare`` seeds a clone of the sensor's)."""
+    seen = []
+    while sampler is not None and len(seen) < 64:
+        seen.append(sampler)
+        ref = getattr(sampler, "origin", None)
+        sampler = ref() if callable(ref) else None
+    return seen
+
+
+def _owner(value, samplers, mi):
+    """The sensor among ``value`` (a sensor or a scene) whose sampler is among ``samplers``."""
     if isinstance(value, mi.Sensor):
-        return value if value.sampler() is sampler else None
+        own = value.sampler()
+        return value if any(own is s for s in samplers) else None
     if isinstance(value, mi.Scene):
-        return next((s for s in value.sensors() if s.sampler() is sampler), None)
+        return next((s for s in value.sensors()
+                     if any(s.sampler() is x for x in samplers)), None)
+    return None
+
+
+def find_sensor_film(sampler, depth: int = 1) -> FoundFilm | None:
+    """The sample grid, integrator kind and filter of the sensor that owns ``sampler`` (or
+    the sampler it was cloned from), found among the local variables (an ``mi.Sensor`` or
+    an ``mi.Scene``) of the calling Python frames; None if no frame holds it. Ownership is
+    object identity (nanobind hands back the same Python object for a Python-derived
+    sampler). An ``mi.AdjointIntegrator`` among the same frame's locals selects its grid
+    (``sample_grid``)."""
+    import mitsuba as mi
+    samplers = _origins(sampler)
+    frame = sys._getframe(depth)
+    while frame is not None:
+        values = list(frame.f_locals.values())
+        for value in values:
+            sensor = _owner(value, samplers, mi)
+            if sensor is not None:
+                adjoint = any(isinstance(v, mi.AdjointIntegrator) for v in values)
+                film = sensor.film()
+                rf = film.rfilter()
+                return FoundFilm(grid=sample_grid(film, adjoint), adjoint=adjoint,
+                                 box_filter=bool(rf.is_box_filter()),
+                                 rfilter=str(rf.class_name()))
+        frame = frame.f_back
     return None
 
 
 def find_film(sampler) -> tuple[int, int] | None:
-    """The sample grid (width, height) of the sensor that owns ``sampler``, found among the
-    local variables (an ``mi.Sensor`` or an ``mi.Scene``) of the calling Python frames;
-    None if no frame holds it. Ownership is object identity (nanobind hands back the same
-    Python object for a Python-derived sampler). An ``mi.AdjointIntegrator`` among the
-    same frame's locals selects its grid (``sample_grid``)."""
-    import mitsuba as mi
-    frame = sys._getframe(1)
-    while frame is not None:
-        values = list(frame.f_locals.values())
-        for value in values:
-            sensor = _owner(value, sampler, mi)
-            if sensor is not None:
-                adjoint = any(isinstance(v, mi.AdjointIntegrator) for v in values)
-                return sample_grid(sensor.film(), adjoint)
-        frame = frame.f_back
-    return None
+    """The sample grid (width, height) of :func:`find_sensor_film`, or None."""
+    found = find_sensor_film(sampler, depth=2)
+    return found.grid if found is not None else None

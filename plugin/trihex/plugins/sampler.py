@@ -28,13 +28,20 @@
    - Comma-separated sample dimensions (every ``next_1d``/``next_2d`` call of a sample,
      from 0) that hand ``trihex_envmap`` slot codes; ``"1"`` for ``direct`` with a pinhole
      camera in RGB. (Default: none)
+ * - mode
+   - |string|
+   - ``pixel``: a trihex set per pixel in every dimension; ``film``: the film positions
+     (dimension 0) from one trihex set over the whole film, the other dimensions from
+     per-pixel sets sized to each pixel's share of it (see Film mode; JIT variants, a
+     non-box filter). (Default: ``pixel``)
  * - film_width, film_height
    - |int|
    - The film's sample grid (crop size, plus twice the filter border with
      ``sample_border``; the full film size for ``ptracer``), both or neither; JIT variants
      only. Overrides the search for the
-     sensor (see Passes); needed for multi-pass renders when the sampler cannot find its
-     sensor. (Default: found from the calling Python frames)
+     sensor (see Passes); needed for multi-pass renders, and for film mode, when the
+     sampler cannot find its sensor; in film mode they must match the sensor's grid when
+     it is found. (Default: found from the calling Python frames)
 
 Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
 
@@ -78,6 +85,52 @@ PluginError instead of rendering a wrong image: a wavefront that is not a multip
 film's pixel count, spp not a multiple of spw, and ``advance()`` after seeding a wavefront
 >= spp whose film is unknown (a multi-pass render whose pass size cannot be told).
 
+Film mode (``mode = 'film'``, JIT variants). Mitsuba traces lane l at pixel l // spw plus
+the first ``next_2d`` of the sample, and with any filter but the box splats the sample where
+the ray went, so the sampler may place a lane's ray anywhere on the film: the image sees
+only the set of all film positions, not which lane traced which. Per render seed and pass,
+``seed()`` / ``advance()`` draw one trihex set of exactly W H spw points over the sample
+grid W x H (``trihex.plugins.film``: non-square films without distortion, exact count
+without a position bias), sorted by pixel; lane l gets point l, and its first ``next_2d``
+(dimension 0, the film position) returns point - (pixel l // spw), which may lie well outside
+[0, 1)^2: points go to lanes in row-major order of their pixels while the pixels' counts
+vary, so a lane's point drifts from its pixel along the row (at 64 spp 85 % of the points lie
+in their lane's pixel, at 4 spp 11 %, 75 % within 3 pixels) and at a row's end sits in the
+next row. No per-pixel window, no cut, no toroidal wrap: the film dimension is one
+stationary blue-noise set.
+
+* **The other dimensions** keep per-pixel trihex sets, but of the pixel the lane's film
+  point lies in: pixel q holding n_q points (n_q varies around spw) gives its points ranks
+  0 .. n_q - 1, and rank r draws point ``permute_kensler(r, n_q)`` of a bank set of exactly
+  n_q points (banks of every size the film set needs, cached like the main bank), shifted
+  as in pixel mode; ``next_1d`` stratifies over n_q. So every pixel holds complete
+  stratified sets in every dimension, as in pixel mode. (Keying them by the lane's pixel,
+  whose film point may lie pixels away, gave 1.49x multijitter's MSE on ``direct_area`` at
+  64 spp with a Gaussian filter; these sets 1.04-1.07x, pixel mode 1.07x.)
+* **Cost.** Per lane, once per pass: 2 bytes (the point's position in its pixel, 1/256 plus
+  a hashed jitter inside the cell), per pixel 8 bytes (``start``, ``hint``); lane l finds its
+  pixel from the hint with a short symbolic loop, and the film offset, pixel, rank, count and
+  bank offset are computed once per lane (attributes that the integrators' loops carry as
+  state); a later dimension costs what it costs in pixel mode plus the cycle walking of a
+  permutation whose length n_q is no power of two. The set is built in numpy on the host
+  (about 70 ns a point on one core) in bands of rows.
+* **Box filter**: Mitsuba credits every sample to its lane's own pixel, so film positions
+  outside it would bias the image; film mode then falls back to the per-pixel sets for that
+  render with a warning (``str()`` shows ``mode='film (per-pixel: box filter)'``), as it
+  does for adjoint integrators (``ptracer``), whose dimension 0 is no film position. When
+  the sensor is not found (``film_width``/``film_height`` given, a blind
+  ``integrator.render``), the filter cannot be checked (``'film (filter unchecked)'``) and
+  the properties are trusted as they are in pixel mode.
+* A wavefront that does not fit the film (the properties or the found sensor) raises a
+  PluginError, as in pixel mode; so does film mode with no film known, and properties that
+  disagree with the found sensor's grid. Several passes (``advance()``) each draw a fresh
+  film set of W H spw points and fresh per-pixel sets (passes do not share one set). The
+  film dimension is the first ``next_2d`` after ``seed()`` / ``advance()`` in program order
+  (Mitsuba's camera sample); ``mi.render``'s closing ``seed(0, 1)`` drops the film state.
+
+Scalar variants render per pixel (one pixel per seed, no wavefront): ``mode = 'film'`` gives
+the per-pixel sets there, exactly as ``pixel``.
+
 In scalar variants the renderer seeds once per pixel and calls ``advance()`` per sample, so
 the sample index is the advance counter instead of the lane.
 """
@@ -85,15 +138,19 @@ from __future__ import annotations
 
 import numpy as np
 
+import warnings
+import weakref
+
 from trihex.plugins.bank import point_bank
-from trihex.plugins.filmsize import find_film
+from trihex.plugins.filmsize import find_sensor_film
 from trihex.plugins.registry import (PluginError, check_properties, power_of_two_sets,
                                      prop_int, prop_str)
 
 PLUGIN = "trihex"
 PROJECTIONS = ("stratified", "trihex")
 _PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots",
-          "film_width", "film_height")
+          "film_width", "film_height", "mode")
+MODES = ("pixel", "film")
 _MAX_BANK_POINTS = 1 << 22          # cap on sets * spp (32 MiB of float32 pairs)
 MAX_SAMPLE_COUNT = 1 << 20
 MAX_SETS = 1 << 14                  # the bank is built in a Python loop over sets
@@ -177,6 +234,7 @@ def make_sampler_class(mi, dr):
             self.slots_text = prop_str(props, "emitter_slots", "", _error)
             self.slots = read_slots(self.slots_text)
             self.film_prop = read_film(props)
+            self.mode = prop_str(props, "mode", "pixel", _error, MODES)
             self._check_table()
             self._bank_key = None
             self.bank = mi.Float(0) if jit else None
@@ -189,6 +247,19 @@ def make_sampler_class(mi, dr):
             self.key = self._opaque(0)
             self.dim = self._opaque(0)
             self.epoch = self._opaque(0)
+            # film mode (module docs, Film mode): host-side state, and the film set of the
+            # current pass as JIT arrays (placeholders while inactive)
+            self.film_active = False         # this wavefront's first next_2d is the film's
+            self.film_note = ""              # why film mode is off for this wavefront
+            self.origin = None               # weakref to the sampler this one was cloned from
+            self._calls = 0                  # next_* calls since seed()/advance() (Python)
+            self._pass = 0                   # passes since seed() (Python)
+            self._render_seed = 0
+            self._fs = None                  # the FilmSet (host metadata)
+            self.fl_offset = self.fl_q = self.fl_r = self.fl_n = self.fl_boff = None
+            self.fbank = self.fbank_off = None      # banks of sets of the counts in use
+            self.fbank_mask = self._opaque(0)
+            self._fbank_key = None
 
         # -- configuration -------------------------------------------------------------
         def _check_table(self) -> None:
@@ -219,14 +290,44 @@ def make_sampler_class(mi, dr):
             self._bank_key = key
 
         def _bind(self, wavefront: int) -> None:
-            """The film and the lanes per pixel of this wavefront (module docs, Passes)."""
+            """The film and the lanes per pixel of this wavefront (module docs, Passes), and
+            whether film mode is on for it (module docs, Film mode)."""
             spp = self.sample_count()
-            film = self.film_prop if self.film_prop is not None else find_film(self)
+            found = find_sensor_film(self)
+            if (self.mode == "film" and wavefront > 1 and found is not None
+                    and self.film_prop is not None and not found.adjoint
+                    and found.grid != self.film_prop):
+                raise _error(f"mode 'film': the properties film_width x film_height = "
+                             f"{self.film_prop[0]}x{self.film_prop[1]} do not match the "
+                             f"sensor's sample grid {found.grid[0]}x{found.grid[1]} (crop "
+                             "size, plus twice the filter border with sample_border)")
+            film = self.film_prop if self.film_prop is not None else (
+                found.grid if found is not None else None)
             self.spw = samples_per_wavefront(wavefront, spp, film)
             self.film = film
             self.pass_known = film is not None or wavefront < spp
             if wavefront > 1:
                 self.layout = film, self.spw
+            self.film_active = False
+            if self.mode != "film" or wavefront == 1:
+                return                               # film_note: the last render's
+            self.film_note = ""
+            if film is None:
+                raise _error(f"mode 'film' on a wavefront of {wavefront} lanes whose film is "
+                             "unknown: set the properties 'film_width' and 'film_height' "
+                             "(the film's sample grid: crop size, plus twice the filter "
+                             "border with sample_border)")
+            if found is not None and found.adjoint:
+                self.film_note = "adjoint integrator"
+            elif found is not None and found.box_filter:
+                self.film_note = "box filter"
+            if self.film_note:
+                warnings.warn(f"[{PLUGIN} sampler] mode 'film' falls back to per-pixel sets "
+                              f"for this render: {FALLBACK[self.film_note]}", stacklevel=4)
+                return
+            if found is None:
+                self.film_note = "filter unchecked"
+            self.film_active = True
 
         def set_sample_count(self, spp: int) -> None:
             super().set_sample_count(check_sample_count(spp))
@@ -237,6 +338,7 @@ def make_sampler_class(mi, dr):
             self._ensure_bank()
             if jit:
                 self._bind(self.wavefront_size())
+            self._calls, self._pass = 0, 0
             s = mi.UInt32(seed) if jit else int(seed)
             self.key = mi.sample_tea_32(mi.UInt32(self.base_seed) if jit else self.base_seed,
                                         s)[0]
@@ -244,6 +346,14 @@ def make_sampler_class(mi, dr):
                 dr.make_opaque(self.key)
             self.dim = self._opaque(0)
             self.epoch = self._opaque(0)
+            # a film set's per-lane state belongs to its wavefront only: drop it (the
+            # sampler's attributes are loop state of the integrators' symbolic loops)
+            self._fs = None
+            self.fl_offset = self.fl_q = self.fl_r = self.fl_n = self.fl_boff = None
+            if jit and self.film_active:
+                self._render_seed = int(seed) if isinstance(seed, int) else \
+                    int(mi.UInt32(seed)[0])
+                self._make_film_set()
 
         def advance(self) -> None:
             if jit and not self.pass_known:
@@ -256,10 +366,93 @@ def make_sampler_class(mi, dr):
             self.epoch = self.epoch + 1
             if jit:
                 dr.make_opaque(self.epoch)
+            self._calls = 0
+            self._pass += 1
+            if jit and self.film_active:
+                self._make_film_set()
 
         def schedule_state(self) -> None:
             if jit:
                 dr.schedule(self.key, self.dim, self.epoch)
+
+        # -- film mode -----------------------------------------------------------------
+        def _make_film_set(self) -> None:
+            """This pass's film set (a fresh one per render seed and pass), uploaded band by
+            band as 2 bytes a lane, the banks of the per-pixel sets its pixel counts need,
+            and every lane's film offset, pixel, rank and count (module docs, Film mode)."""
+            from trihex.runtime.lut import load_lut
+            from trihex.plugins.film import film_set
+            w, h = self.film
+            n = w * h * self.spw
+            words = dr.zeros(mi.UInt32, (n + 1) // 2)
+            carry = [np.zeros((0, 2), np.uint8), 0]       # pending lanes, first word
+
+            def sink(first_lane, frac, final=False):
+                buf = np.concatenate([carry[0], frac]) if len(carry[0]) else frac
+                m = len(buf) - (len(buf) % 2 if not final else 0)
+                if final and m % 2:
+                    buf, m = np.concatenate([buf, np.zeros((1, 2), np.uint8)]), m + 1
+                if m:
+                    chunk = _aligned(np.ascontiguousarray(buf[:m]).reshape(-1).view(np.uint32))
+                    at = self._opaque(carry[1])        # no literal: the kernel is reused
+                    dr.scatter(words, mi.UInt32(chunk), dr.arange(mi.UInt32, len(chunk)) + at)
+                    dr.eval(words)
+                    carry[1] += len(chunk)
+                carry[0] = buf[m:]
+
+            fs = film_set(w, h, self.spw, [self.base_seed, self._render_seed, self._pass,
+                                           0xF11A], load_lut(self.table), sink=sink)
+            sink(n, np.zeros((0, 2), np.uint8), final=True)
+            counts = fs.counts()
+            lo, hi = int(counts.min()), int(counts.max())
+            self._fs = fs
+            self._film_banks(lo, hi)
+            start, hint = mi.UInt32(fs.start), mi.UInt32(fs.hint)
+            fs.start = fs.hint = None                     # on the JIT side now
+            # per lane, once (symbolic: these expressions enter the render kernel)
+            idx = dr.arange(mi.UInt32, n)
+            pixel = idx // self.spw
+            q = dr.gather(mi.UInt32, hint, pixel)
+            a = dr.gather(mi.UInt32, start, q)
+            b = dr.gather(mi.UInt32, start, q + 1)
+
+            def step(q, a, b):
+                return q + 1, b, dr.gather(mi.UInt32, start, q + 2)
+
+            q, a, b = dr.while_loop((q, a, b), lambda q, a, b: b <= idx, step,
+                                    labels=("q", "a", "b"), label="trihex_film_pixel")
+            word = dr.gather(mi.UInt32, words, idx >> 1)
+            word = word >> ((idx & 1) << 4)
+            j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667)
+            fx = (mi.Float(word & 0xFF) + mi.Float(j0 >> 8) * to_unit) * (1.0 / 256)
+            fy = (mi.Float((word >> 8) & 0xFF) + mi.Float(j1 >> 8) * to_unit) * (1.0 / 256)
+            qy = q // w
+            py = pixel // w
+            dx = mi.Int32(q - qy * w) - mi.Int32(pixel - py * w)
+            dy = mi.Int32(qy) - mi.Int32(py)
+            self.fl_offset = mi.Point2f(mi.Float(dx) + dr.minimum(fx, _BELOW_ONE),
+                                        mi.Float(dy) + dr.minimum(fy, _BELOW_ONE))
+            self.fl_q, self.fl_r, self.fl_n = q, idx - a, b - a
+            self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
+
+        def _film_banks(self, lo: int, hi: int) -> None:
+            """Banks of sets of every size lo..hi (the pixel counts of a film set), flat,
+            with the offset of each size's bank; cached while the range holds."""
+            if self._fbank_key is not None and self._fbank_key[0] <= lo and \
+                    hi <= self._fbank_key[1] and self._fbank_key[2:] == self._bank_key:
+                return
+            lo, hi = max(1, lo - 2), min(MAX_SAMPLE_COUNT, hi + 2)    # margin for next sets
+            sets = power_of_two_sets(self.requested_sets, hi, _MAX_BANK_POINTS)
+            parts, offs, at = [], np.zeros(hi + 1, np.uint32), 0
+            for n in range(lo, hi + 1):
+                arr = point_bank(self.table, n, sets, self.base_seed, self.projections)
+                parts.append(arr.reshape(-1))
+                offs[n] = at
+                at += arr.shape[0] * arr.shape[1]
+            self.fbank = mi.Float(np.concatenate(parts))
+            self.fbank_off = mi.UInt32(offs)             # indexed by the count: no literal
+            self.fbank_mask = self._opaque(sets - 1)
+            self._fbank_key = (lo, hi) + self._bank_key
 
         # -- sampling ------------------------------------------------------------------
         def _lane(self):
@@ -281,9 +474,10 @@ def make_sampler_class(mi, dr):
             h0, h1 = mi.sample_tea_32(pixel + self.key, d + epoch * 0x10000)
             return h0, h1, s, pixel, d, epoch
 
-        def _slot_code(self, point, j, pixel, d, epoch):
-            """The slot code of the listed emitter dimensions (module docs), else ``point``."""
-            spp, total = self.sample_count(), len(self.slots) * self.sample_count()
+        def _slot_code(self, point, j, pixel, d, epoch, spp):
+            """The slot code of the listed emitter dimensions (module docs), else ``point``;
+            ``spp`` the size of the pixel's sets (the pixel's film count in film mode)."""
+            total = len(self.slots) * spp
             g = mi.sample_tea_32(pixel + self.key, 0x5107 + epoch * 0x10000)[0]
             if not jit:
                 if d not in self.slots:
@@ -296,12 +490,16 @@ def make_sampler_class(mi, dr):
                 m = d == sd
                 hit |= m
                 k = dr.select(m, i, k)
-            code = mi.Point2f((mi.Float(k * spp + j) + 0.5) * (1.0 / total),
+            inv = 1.0 / total if isinstance(total, int) else dr.rcp(mi.Float(total))
+            code = mi.Point2f((mi.Float(k * spp + j) + 0.5) * inv,
                               mi.Float(g >> 8) * to_unit)
             return dr.select(hit, code, point)
 
         def next_2d(self, active=True):
             spp = self.sample_count()
+            if self.film_active:
+                return self._film_next_2d(active)
+            self._calls += 1
             h0, h1, s, pixel, d, epoch = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
             g0, g1 = mi.sample_tea_32(h1, h0)
@@ -319,15 +517,54 @@ def make_sampler_class(mi, dr):
                 x = (float(px) + shift_x) % 1.0
                 y = (float(py) + shift_y) % 1.0
                 point = mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
-            return self._slot_code(point, j, pixel, d, epoch) if self.slots else point
+            if self.slots:
+                point = self._slot_code(point, j, pixel, d, epoch, spp)
+            return point
 
         def next_1d(self, active=True):
             spp = self.sample_count()
+            if self.film_active:
+                return self._film_next_1d(active)
+            self._calls += 1
             h0, h1, s = self._lane()[:3]
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
             jitter = mi.sample_tea_float32(h0, s + 0x51ED27)
             u = (mi.Float(j) + jitter) * (1.0 / spp) if jit else (j + jitter) / spp
             return dr.minimum(u, _BELOW_ONE) if jit else min(u, _BELOW_ONE)
+
+        # -- film mode sampling (JIT) --------------------------------------------------
+        def _film_lane(self):
+            """(hashes of (render key, pixel, pass, dimension), rank r of the lane's film
+            point in its pixel q, the pixel's count n, q, dimension) per lane (module docs,
+            Film mode)."""
+            d = self.dim
+            self.dim = d + 1
+            h0, h1 = mi.sample_tea_32(self.fl_q + self.key, d + self.epoch * 0x10000)
+            return h0, h1, self.fl_r, self.fl_n, self.fl_q, d
+
+        def _film_next_2d(self, active):
+            film_dim = self._calls == 0
+            self._calls += 1
+            h0, h1, r, n, q, d = self._film_lane()
+            j = permute_kensler_n(mi, dr, r, n, h1, active)
+            g0, g1 = mi.sample_tea_32(h1, h0)
+            set_id = h0 & self.fbank_mask
+            b = dr.gather(mi.Point2f, self.fbank, self.fl_boff + set_id * n + j, active)
+            x = b.x + mi.Float(g0 >> 8) * to_unit
+            y = b.y + mi.Float(g1 >> 8) * to_unit
+            point = mi.Point2f(dr.select(x >= 1, x - 1, x), dr.select(y >= 1, y - 1, y))
+            if self.slots:
+                point = self._slot_code(point, j, q, d, self.epoch, n)
+            if film_dim:
+                point = dr.select(d == 0, self.fl_offset, point)
+            return point
+
+        def _film_next_1d(self, active):
+            self._calls += 1
+            h0, h1, r, n = self._film_lane()[:4]
+            j = permute_kensler_n(mi, dr, r, n, h1, active)
+            jitter = mi.sample_tea_float32(h0, r + 0x51ED27)
+            return dr.minimum((mi.Float(j) + jitter) / mi.Float(n), _BELOW_ONE)
 
         # -- copies --------------------------------------------------------------------
         def _props(self) -> "mi.Properties":
@@ -341,6 +578,8 @@ def make_sampler_class(mi, dr):
                 p["emitter_slots"] = self.slots_text
             if self.film_prop is not None:
                 p["film_width"], p["film_height"] = self.film_prop
+            if self.mode != "pixel":
+                p["mode"] = self.mode
             return p
 
         def fork(self):
@@ -349,13 +588,21 @@ def make_sampler_class(mi, dr):
         def clone(self):
             c = TrihexSampler(self._props())
             c.bank, c.n_sets, c._bank_key = self.bank, self.n_sets, self._bank_key
+            c.origin = weakref.ref(self)            # find_sensor_film finds the original's
             if not jit:
                 c.key, c.dim, c.epoch = self.key, self.dim, self.epoch
+                c._calls, c._pass = self._calls, self._pass
             if jit and self.wavefront_size() > 0:
                 c.film_prop = self.film              # the same layout, not searched again
+                mode, c.mode = c.mode, "pixel"       # the film set is shared, not rebuilt
                 c.seed(0, self.wavefront_size())     # stores the wavefront size
-                c.film_prop = self.film_prop
+                c.film_prop, c.mode = self.film_prop, mode
                 c.key, c.dim, c.epoch = (mi.UInt32(v) for v in (self.key, self.dim, self.epoch))
+                c.layout = self.layout
+                for name in ("film_active", "film_note", "_calls", "_pass", "_render_seed",
+                             "_fs", "fl_offset", "fl_q", "fl_r", "fl_n", "fl_boff",
+                             "fbank", "fbank_off", "fbank_mask", "_fbank_key"):
+                    setattr(c, name, getattr(self, name))
             return c
 
         def to_string(self) -> str:
@@ -364,14 +611,75 @@ def make_sampler_class(mi, dr):
             film, spw = self.layout if self.layout is not None else (self.film_prop, None)
             extra = (f", film={film[0]}x{film[1]}" if film is not None else "") + \
                 (f", samples_per_wavefront={spw}" if spw is not None else "")
-            return (f"TrihexSampler[sample_count={self.sample_count()}, table='{self.table}', "
-                    f"sets={self.n_sets}, projections='{self.projections}', "
+            mode = self.mode
+            if mode == "film" and not jit:
+                mode += " (scalar: per-pixel)"
+            elif mode == "film" and self.film_note:
+                mode += (" (per-pixel: " if self.film_note in FALLBACK else " (") + \
+                    self.film_note + ")"
+            return (f"TrihexSampler[sample_count={self.sample_count()}, mode='{mode}', "
+                    f"table='{self.table}', sets={self.n_sets}, projections='{self.projections}', "
                     f"emitter_slots='{self.slots_text}', seed={self.base_seed}{extra}]")
 
     return TrihexSampler
 
 
 _BELOW_ONE = float(np.float32(1.0) - np.float32(2.0 ** -24))
+
+
+def _aligned(a: np.ndarray) -> np.ndarray:
+    """A 64-byte aligned copy of the 1D array ``a`` (Dr.Jit reads numpy memory in place,
+    and the alignment it finds is part of the kernel: unaligned uploads recompile)."""
+    raw = np.empty(a.nbytes + 64, np.uint8)
+    skip = (-raw.ctypes.data) % 64
+    out = raw[skip:skip + a.nbytes].view(a.dtype)
+    out[:] = a
+    return out
+
+
+def permute_kensler_n(mi, dr, i, n, p, active=True):
+    """``mi.permute_kensler(i, n, p)`` with a per-lane length ``n`` (a UInt32 array): the
+    same hash (Kensler 2013, as Mitsuba's ``random.h``) and cycle walking, as a symbolic
+    loop. Lanes with n = 0 (the idle lanes of a partial SIMD packet gather zeros) divide
+    by 1 instead of trapping."""
+    n = dr.maximum(n, 1)
+    w = n - 1
+    for sh in (1, 2, 4, 8, 16):
+        w |= w >> sh
+
+    def rounds(i):
+        i ^= p
+        i *= 0xE170893D
+        i ^= p >> 16
+        i ^= (i & w) >> 4
+        i ^= p >> 8
+        i *= 0x0929EB3F
+        i ^= p >> 23
+        i ^= (i & w) >> 1
+        i *= 1 | p >> 27
+        i *= 0x6935FA69
+        i ^= (i & w) >> 11
+        i *= 0x74DCB303
+        i ^= (i & w) >> 2
+        i *= 0x9E501CC3
+        i ^= (i & w) >> 2
+        i *= 0xC860A3DF
+        i &= w
+        i ^= i >> 5
+        return i
+
+    i = rounds(dr.select(i < n, mi.UInt32(i), 0))      # cycle walking starts below n
+    i, = dr.while_loop((i,), lambda i: active & (i >= n), lambda i: (rounds(i),),
+                       labels=("i",), label="permute_kensler_n")
+    return (i + p) % n
+#: Why film mode falls back to the per-pixel sets for a render (module docs, Film mode).
+FALLBACK = {
+    "box filter": "the film's box filter credits every sample to its lane's own pixel, so "
+                  "film positions outside the pixel would bias the image (use e.g. "
+                  "<rfilter type=\"gaussian\"/>, Mitsuba's default)",
+    "adjoint integrator": "an adjoint integrator (ptracer) does not trace camera rays from "
+                          "the film position dimension",
+}
 
 
 def register(variant: str | None = None) -> None:

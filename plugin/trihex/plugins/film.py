@@ -1,0 +1,446 @@
+"""Film-space trihex sets for the ``trihex`` sampler's film mode.
+
+One trihex point set of exactly N = W H spw points over the film's sample grid W x H
+(pixel units), sorted by the pixel each point falls in (row-major); the sampler hands
+point l to lane l (see ``trihex.plugins.sampler``, Film mode).
+
+The set (:func:`film_set`) is the runtime's uniform construction (``trihex.runtime.uniform``:
+the tiling scaled for c = 35.5 children per parent, every level-(L-1) parent keeps its
+slots < s0 and slot s0 when its dither key frac = slot/37 + parent slot/37^2 is small
+enough, offsets read in the column of its kept count), with three changes:
+
+* **Rectangle, no distortion.** Pixel coordinates are unit-square coordinates times
+  S = max(W, H): the tiling is placed (random rotation and translation, as the runtime)
+  over the unit square at the density N S^2 / (W H), and the descent keeps the rectangle
+  [0, W/S) x [0, H/S) only. Both axes scale alike, so a 16:9 film gets the same stationary
+  process as a square one, at the cost of its own area.
+* **Exact count, no position bias.** Which parents keep the slot-s0 child is decided by
+  the key (frac, u), u a random 32-bit tie-break per parent (the runtime breaks the ties of
+  its 37^2 frac values by descent order, which is spatially clustered): the threshold picks
+  whole parents whatever their position. Interior parents (every candidate child inside
+  the film) count exactly; boundary parents count the children that land inside. Where the
+  sorted order jumps over N (a boundary parent whose extra child moves others across the
+  edge) the next items are taken greedily; the last resorts (tiny films) are the runtime's:
+  another s0, or a denser placement.
+* **Compact, in bands.** Parents are kept in about 20 bytes each (anchor, LUT row, key);
+  their children are built band of rows by band (about ``BAND_POINTS`` points at a time,
+  on a few threads), sorted by pixel with 16-bit keys, and leave as 2 bytes a point: the
+  position inside its pixel in 1/256 (the sampler adds a uniform jitter inside the 1/256
+  cell, so the quantization moves no density); ``start`` (the first point of every pixel)
+  and ``hint`` (the pixel of every lane pixel's first lane) locate them. The LUT is read
+  column by column (``Lut.packed``), never as the full 36 x 36 position table.
+
+Unbiasedness: every lane's film position is a point of the set and every point is some
+lane's, so the image sees exactly this point process (with any filter but the box, the
+splat goes where the ray went; which lane traced it does not matter). The process is the
+runtime's uniform one cut to the rectangle: random rigid placement, count fixed by
+position-independent keys; the root sits ``ROOT_LEVELS`` levels above the runtime's, so
+its random translation spans many of its children and the tiling's coarse structure does
+not sit at the same place on the film in every render (with the runtime's root, the mean
+of 64 renders of a checkerboard at 64 spp showed a per-pixel bias at 4 sigma).
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from trihex.runtime import hexlattice as hx
+from trihex.runtime.lut import COLUMNS, Lut
+from trihex.runtime.tiling import TILE_REACH, Placement, place
+from trihex.runtime.uniform import UNIFORM_C, _NEED, _levels
+
+#: Subdivision levels added above the runtime's root (see film_set).
+ROOT_LEVELS = 1
+#: Points per band of rows in the final assembly (bounds its transient memory).
+BAND_POINTS = 1 << 20
+#: Threads assembling bands (numpy releases the GIL in the per-point work).
+_THREADS = max(1, min(4, os.cpu_count() or 1))
+#: Grandparents subdivided at once in the last descent step (bounds the transient memory).
+_CHUNK = 1 << 13
+_LAM = hx.LAMBDA
+_OUTSIDE = np.float32(-1e6)            # y of the slots a parent does not keep
+_FRACS = _LAM * _LAM
+_BELOW_ONE = 1.0 - 2.0 ** -24
+
+
+@dataclass
+class FilmSet:
+    """N = width * height * spw film points, sorted by pixel (row-major), lane l = point l.
+
+    ``start`` (W H + 1,) uint32: pixel q holds points start[q] .. start[q+1] - 1;
+    ``hint`` (W H,) uint32: the pixel holding point P spw (lane pixel P's first lane);
+    ``frac`` (N, 2) uint8: each point's position in its pixel in 1/256 (the sampler adds a
+    uniform jitter within the 1/256 cell, so the quantization moves no density), or None
+    when the points went to a ``sink`` (see :func:`film_set`)."""
+    width: int
+    height: int
+    spw: int
+    count: int
+    start: np.ndarray
+    hint: np.ndarray
+    frac: np.ndarray | None = None
+
+    def counts(self) -> np.ndarray:
+        return np.diff(self.start.astype(np.int64))
+
+    def pixels_of_points(self) -> np.ndarray:
+        """(N,) int64 pixel of every point (lane order)."""
+        c = self.counts()
+        return np.repeat(np.arange(len(c)), c)
+
+    def lane_points(self, jitter: float | np.ndarray = 0.5) -> np.ndarray:
+        """(N, 2) float64 film point of every lane, with ``jitter`` in [0, 1) (scalar or
+        (N, 2)) inside the 1/256 cell (the sampler uses a hash)."""
+        q = self.pixels_of_points()
+        base = np.stack([q % self.width, q // self.width], axis=1).astype(np.float64)
+        return base + (self.frac.astype(np.float64) + jitter) / 256.0
+
+
+# ------------------------------------------------------------------------------ descent
+def _cull(u: np.ndarray, wx: float, wy: float, margin: float) -> np.ndarray:
+    return ((u.real > -margin) & (u.real < wx + margin) &
+            (u.imag > -margin) & (u.imag < wy + margin))
+
+
+def _subdivide(rules, pl: Placement, trans, tiles, lev: int, wx: float, wy: float):
+    """One subdivision step of (anchors, types, states, slot) to level ``lev``, culled
+    against the rectangle as ``trihex.runtime.tiling.descend`` culls against the square;
+    also returns each child's parent slot."""
+    anchors, types, states, slot = tiles
+    pslot = np.repeat(slot, _LAM)
+    slot = np.tile(np.arange(_LAM, dtype=np.int64), len(types))
+    parent_states = np.repeat(states, _LAM)
+    anchors, types = rules.subdivide(anchors, types)
+    states = trans[parent_states, slot].astype(np.int64) if trans is not None else types
+    u = pl.to_unit(rules.centroids(anchors, types), lev)
+    reach = TILE_REACH * abs(pl.scale) * 37.0 ** ((pl.level - lev) / 2)
+    k = _cull(u, wx, wy, reach)
+    return (anchors[k], types[k], states[k], slot[k]), pslot[k]
+
+
+@dataclass
+class _Parents:
+    """Level-(L-1) parents near the film: interior ones (all candidates inside, compact)
+    and boundary ones (candidates may fall outside)."""
+    i_base: np.ndarray     # (M,) complex64 anchor position, pixel units
+    i_row: np.ndarray      # (M,) int32 table row
+    i_frac: np.ndarray     # (M,) uint16 dither key index slot * 37 + parent slot
+    i_u: np.ndarray        # (M,) uint32 random tie-break
+    b_base: np.ndarray     # (B,) complex128
+    b_row: np.ndarray      # (B,) int64
+    b_frac: np.ndarray
+    b_u: np.ndarray
+
+
+def _parents(lut: Lut, pl: Placement, rows_of, reach_px: float, w: int, h: int, side: int,
+             rng: np.random.Generator) -> _Parents:
+    rules = lut.tiling.irregular
+    trans = lut.state_trans
+    wx, wy = w / side, h / side
+    root_state = None
+    if trans is not None:
+        root_state = int(lut.root_state[np.searchsorted(rules.root_types, pl.root_type)])
+    tiles = (rules.root_anchor(pl.root_type), np.array([pl.root_type], np.int64),
+             np.array([pl.root_type if root_state is None else root_state], np.int64),
+             np.zeros(1, np.int64))
+    lev_p = pl.level - 1                                        # parents' level
+    for lev in range(1, lev_p):                                 # down to the grandparents
+        tiles = _subdivide(rules, pl, trans, tiles, lev, wx, wy)[0]
+    out = {k: [] for k in ("ib", "ir", "if", "iu", "bb", "br", "bf", "bu")}
+    a_px = pl.scale * side
+    shift_px = pl.shift * side
+    n_gp = len(tiles[1])
+    for start in range(0, max(n_gp, 1), _CHUNK):
+        chunk = tuple(t[start:start + _CHUNK] for t in tiles)
+        if lev_p >= 1:
+            (anchors, types, states, slot), pslot = _subdivide(rules, pl, trans, chunk,
+                                                               lev_p, wx, wy)
+        else:                                                   # the root is the parent
+            anchors, types, states, slot = chunk
+            pslot = np.zeros_like(slot)
+        base = a_px * hx.to_complex(hx.mul_alpha(anchors)) + shift_px
+        rows = rows_of(states, types)
+        frac = (slot * _LAM + pslot).astype(np.uint16)
+        tie = rng.integers(0, 1 << 32, len(types), dtype=np.uint64).astype(np.uint32)
+        x, y = base.real, base.imag
+        interior = (x > reach_px) & (x < w - reach_px) & (y > reach_px) & (y < h - reach_px)
+        near = ((x > -reach_px) & (x < w + reach_px) & (y > -reach_px) & (y < h + reach_px))
+        boundary = near & ~interior
+        out["ib"].append(base[interior].astype(np.complex64))
+        out["ir"].append(rows[interior].astype(np.int32))
+        out["if"].append(frac[interior])
+        out["iu"].append(tie[interior])
+        out["bb"].append(base[boundary])
+        out["br"].append(rows[boundary].astype(np.int64))
+        out["bf"].append(frac[boundary])
+        out["bu"].append(tie[boundary])
+    cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
+    return _Parents(cat["ib"], cat["ir"], cat["if"], cat["iu"],
+                    cat["bb"], cat["br"], cat["bf"], cat["bu"])
+
+
+# ---------------------------------------------------------------------------- selection
+def _boundary_points(par: _Parents, pos: _Positions, a_px: complex, k: np.ndarray, w: int,
+                     h: int):
+    """Children (complex, pixel units) of boundary parents keeping ``k`` children each,
+    the inside mask (B, 36) and the inside count per parent."""
+    if len(par.b_row) == 0:
+        return np.zeros((0, COLUMNS), complex), np.zeros((0, COLUMNS), bool), np.zeros(0, int)
+    col = np.clip(k - 1, 0, COLUMNS - 1)
+    z = np.empty((len(col), COLUMNS), np.complex128)
+    for c in np.unique(col):
+        m = col == c
+        z[m] = pos.column(int(c))[par.b_row[m]]
+    z *= a_px
+    z += par.b_base[:, None]
+    ok = (z.real >= 0) & (z.real < w) & (z.imag >= 0) & (z.imag < h)
+    ok &= np.arange(COLUMNS)[None, :] < k[:, None]
+    return z, ok, ok.sum(axis=1)
+
+
+def _select(par: _Parents, pos: _Positions, a_px: complex, s0: int, n: int, w: int, h: int):
+    """(interior selected mask, boundary kept counts) giving exactly n points at s0, or
+    'low'/'high' when n is below / above what s0 reaches."""
+    m_int = len(par.i_row)
+    nb = len(par.b_row)
+    in0 = _boundary_points(par, pos, a_px, np.full(nb, s0), w, h)[2]
+    in1 = _boundary_points(par, pos, a_px, np.full(nb, s0 + 1), w, h)[2]
+    need = n - (s0 * m_int + int(in0.sum()))
+    if need < 0:
+        return "low"
+    if need > m_int + int(np.maximum(in1 - in0, 0).sum()):
+        return "high"
+    delta_b = (in1 - in0).astype(np.int64)
+    hist = np.bincount(par.i_frac, minlength=_FRACS).astype(np.int64)
+    if nb:
+        hist += np.bincount(par.b_frac, weights=delta_b, minlength=_FRACS).astype(np.int64)
+    cum = np.concatenate([[0], np.cumsum(hist)])
+    sel_i = np.zeros(m_int, bool)
+    sel_b = np.zeros(nb, bool)
+    if need == 0:
+        return sel_i, np.where(sel_b, s0 + 1, s0)
+    hit = np.flatnonzero(cum[1:] >= need)
+    first = int(hit[0]) if len(hit) else _FRACS - 1
+    sel_i = par.i_frac < first
+    sel_b = par.b_frac < first
+    total = int(cum[first])
+    for b in range(first, _FRACS):                             # usually one bin
+        ii = np.flatnonzero(par.i_frac == b)
+        bb = np.flatnonzero(par.b_frac == b)
+        keys = np.concatenate([par.i_u[ii], par.b_u[bb]]).astype(np.uint64)
+        idx = np.concatenate([ii, bb])
+        is_b = np.concatenate([np.zeros(len(ii), bool), np.ones(len(bb), bool)])
+        step = np.concatenate([np.ones(len(ii), np.int64), delta_b[bb]])
+        order = np.lexsort((np.arange(len(keys)), keys))
+        run = total + np.cumsum(step[order])
+        exact = np.flatnonzero(run == need)
+        if len(exact):                                         # a prefix of the bin
+            take = order[:exact[0] + 1]
+            sel_i[idx[take[~is_b[take]]]] = True
+            sel_b[idx[take[is_b[take]]]] = True
+            return sel_i, np.where(sel_b, s0 + 1, s0)
+        for o in order:                                        # greedy: rare jumps
+            if 0 < step[o] <= need - total:
+                total += int(step[o])
+                (sel_b if is_b[o] else sel_i)[idx[o]] = True
+                if total == need:
+                    return sel_i, np.where(sel_b, s0 + 1, s0)
+    return "high"
+
+
+# ------------------------------------------------------------------------------- tables
+class _Positions:
+    """Child positions + LUT offsets per (table row, column): ``column(c)`` is (R, 36)
+    complex (level-L units, relative to the parent's alpha * anchor; slots > c unused),
+    ``rows_of(states, types)`` a parent's row. Read from the packed entries of a
+    state-keyed table (``Lut.packed``, slot <= column) when it has them, column by column,
+    so the full (K, 36, 36) position table is never built; else from the LUT's position
+    table, per row (folded) or per (row, type) pair (e.g. 'raw')."""
+
+    def __init__(self, lut: Lut, rules):
+        self.lut, self.rules = lut, rules
+        self.packed = getattr(lut, "packed", None)
+        self._cols: dict[int, np.ndarray] = {}
+        cp = rules.child_position[:, :COLUMNS]
+        if self.packed is not None and lut.row_type is not None:
+            self.rows_of = lambda states, types: lut.key_of_state[states]
+            self.reach = max(float(np.abs(self._column(c)).max()) for c in range(COLUMNS))
+            return
+        self.packed = None
+        table, folded = lut.position_table(rules)
+        if folded:
+            self.table = table
+            self.rows_of = lambda states, types: lut.key_of_state[states]
+        else:                                # few rows (type-keyed): every (row, type) pair
+            pair_row, pair_type = np.meshgrid(np.unique(lut.key_of_state),
+                                              np.arange(rules.n_types), indexing="ij")
+            pair_row, pair_type = pair_row.ravel(), pair_type.ravel()
+            lookup = np.full((table.shape[0], rules.n_types), -1, np.int64)
+            lookup[pair_row, pair_type] = np.arange(len(pair_row))
+            self.table = table[pair_row] + cp[pair_type][:, None, :]
+            self.rows_of = lambda states, types: lookup[lut.key_of_state[states], types]
+        self.reach = float(np.abs(self.table).max())
+
+    def column(self, c: int) -> np.ndarray:
+        """(R, 36) positions of column ``c`` (cached: a set reads two or three columns)."""
+        if c not in self._cols:
+            self._cols[c] = self._column(c)
+        return self._cols[c]
+
+    def _column(self, c: int) -> np.ndarray:
+        if self.packed is None:
+            return np.ascontiguousarray(self.table[:, c])
+        start = c * (c + 1) // 2
+        off = self.packed[:, start:start + c + 1].astype(np.float64)
+        col = np.zeros((len(self.packed), COLUMNS), np.complex128)
+        col[:, :c + 1] = off[..., 0] + 1j * off[..., 1]
+        col[:, :c + 1] += self.rules.child_position[self.lut.row_type, :c + 1]
+        return col
+
+
+def _positions(lut: Lut, rules) -> _Positions:
+    cache = lut.__dict__.setdefault("_film_cache", {})
+    if "positions" not in cache:
+        cache["positions"] = _Positions(lut, rules)
+    return cache["positions"]
+
+
+# --------------------------------------------------------------------------------- main
+def film_set(width: int, height: int, spw: int, seed, lut: Lut, sink=None) -> FilmSet:
+    """The film set of ``width * height * spw`` points for ``seed`` (an int or a sequence
+    of ints for ``numpy.random.SeedSequence``); see the module docs. The points come out
+    in bands of rows: with ``sink`` given, ``sink(first_lane, frac)`` receives each band's
+    (m, 2) uint8 in-pixel positions in lane order (and ``FilmSet.frac`` is None); else
+    they are collected in ``FilmSet.frac``."""
+    w, h = int(width), int(height)
+    n = w * h * int(spw)
+    if n < 1 or n >= 1 << 32:
+        raise ValueError(f"a film set needs 1 <= W H spw < 2^32 points (got {n})")
+    rules = lut.tiling.irregular
+    pos = _positions(lut, rules)
+    side = max(w, h)
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    rotation = 0.0 if lut.fixed_orientation else None
+    target = n * side * side / (w * h)                        # points per unit square
+    reach_units = pos.reach * 1.0001 + 1e-9
+    for _ in range(40):
+        level, _c, spacing = _levels(target, rules.root_radius, UNIFORM_C)
+        level = max(level, 1)
+        # one level more than the runtime's: the root is sqrt(37) times larger, so its
+        # random translation moves the film over many of the root's children (the
+        # runtime's root covers the square with 10 % slack: the tiling's coarse structure
+        # would sit at nearly the same place on the film in every render)
+        pl = place(rules, spacing, rng, rotation, need=_NEED, level=level + ROOT_LEVELS)
+        a_px = pl.scale * side
+        reach_px = reach_units * abs(a_px)
+        par = _parents(lut, pl, pos.rows_of, reach_px, w, h, side, rng)
+        s0 = min(int(np.floor(UNIFORM_C)), COLUMNS - 1)
+        tried = set()
+        while 0 <= s0 <= COLUMNS - 1 and s0 not in tried:
+            tried.add(s0)
+            res = _select(par, pos, a_px, s0, n, w, h)
+            if isinstance(res, tuple):
+                return _assemble(par, pos, a_px, reach_px, s0, res, w, h, int(spw), n, sink)
+            s0 += -1 if res == "low" else 1
+        target *= 1.25                                        # as the runtime: denser
+    raise RuntimeError(f"could not place {n} film points")
+
+
+def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0: int, sel,
+              w: int, h: int, spw: int, n: int, sink) -> FilmSet:
+    """The selected parents' children, band of rows by band, sorted by pixel."""
+    sel_i, k_b = sel
+    # the two columns in use, rotated and scaled to pixel units, x and y in float32; the
+    # slots a parent does not keep (>= its count) far outside the film
+    tab = np.stack([pos.column(max(s0 - 1, 0)), pos.column(s0)], axis=1) * a_px  # (R, 2, 36)
+    tab_x = tab.real.astype(np.float32)
+    tab_y = tab.imag.astype(np.float32)
+    tab_y[:, 0, max(s0, 0):] = _OUTSIDE
+    tab_y[:, 1, s0 + 1:] = _OUTSIDE
+    del tab
+    z, ok, _ = _boundary_points(par, pos, a_px, k_b, w, h)
+    bpts = z[ok]                                      # boundary parents' inside points
+    k_i = s0 + sel_i.astype(np.int8)
+    keep = np.flatnonzero(k_i > 0)
+    n_int = int(k_i[keep].sum(dtype=np.int64))
+    if n_int + len(bpts) != n:
+        raise AssertionError(f"film set: {n_int + len(bpts)} points, expected {n}")
+    # interior parents by anchor row (their children lie within reach_px of the anchor)
+    arow = np.clip(np.floor(par.i_base.imag[keep]), -1, h).astype(np.int32)
+    order = np.argsort(arow, kind="stable")
+    arow = arow[order]
+    keep = keep[order].astype(np.int32)
+    del order
+    rows_s, kk_s = par.i_row[keep], (k_i[keep] - s0).astype(np.int8)
+    bx_s = par.i_base.real[keep].astype(np.float32)[:, None]
+    by_s = par.i_base.imag[keep].astype(np.float32)[:, None]
+    del keep
+    par.i_base = par.i_row = par.i_frac = par.i_u = None     # sorted copies from here on
+    b_rows = np.clip(np.floor(bpts.imag), 0, h - 1).astype(np.int32)
+    border = np.argsort(b_rows, kind="stable")
+    bpts, b_rows = bpts[border], b_rows[border]
+    reach_rows = int(np.ceil(reach_px)) + 1
+    # bands of at most 2^16 pixels (uint16 sort keys) and about BAND_POINTS points
+    band = max(1, min(h, (1 << 16) // w, BAND_POINTS // (w * spw)))
+    counts = np.zeros(w * h, np.int64)
+    frac_all = None if sink is not None else np.empty((n, 2), np.uint8)
+    hmax = np.nextafter(np.float32(h), np.float32(0))
+    wmax = np.nextafter(np.float32(w), np.float32(0))
+
+    def one_band(y0: int) -> np.ndarray:
+        """(m, 2) uint8 in-pixel positions of the points of rows y0 .. y0 + band - 1,
+        sorted by pixel; fills their pixels' counts."""
+        y1 = min(h, y0 + band)
+        lo, hi = np.searchsorted(arow, np.array([y0 - reach_rows, y1 + reach_rows], np.int32))
+        r, kk = rows_s[lo:hi], kk_s[lo:hi]
+        y = tab_y[r, kk]                                      # (m, 36) float32
+        y += by_s[lo:hi]
+        x = tab_x[r, kk]
+        x += bx_s[lo:hi]
+        blo, bhi = np.searchsorted(b_rows, np.array([y0, y1], np.int32))
+        y = np.concatenate([y.ravel(), bpts.imag[blo:bhi].astype(np.float32)])
+        x = np.concatenate([x.ravel(), bpts.real[blo:bhi].astype(np.float32)])
+        if y0 == 0:                                           # float32 rounding at the edges
+            y[(y < 0) & (y > -0.5)] = 0
+        if y1 == h:
+            np.minimum(y, hmax, out=y)
+        iy = np.floor(y).astype(np.int32)
+        mine = (iy >= y0) & (iy < y1)
+        x, y, iy = x[mine], y[mine], iy[mine]
+        np.clip(x, 0, wmax, out=x)
+        ix = x.astype(np.int32)                               # x >= 0: truncation = floor
+        key = (iy - y0) * w + ix
+        srt = np.argsort(key.astype(np.uint16) if band * w <= 1 << 16 else key, kind="stable")
+        frac = np.empty((len(x), 2), np.uint8)
+        x -= ix
+        y -= iy
+        frac[:, 0] = np.minimum(x[srt] * 256.0, 255.0)
+        frac[:, 1] = np.minimum(y[srt] * 256.0, 255.0)
+        counts[y0 * w:y1 * w] = np.bincount(key, minlength=(y1 - y0) * w)
+        return frac
+
+    lanes = 0
+    starts = list(range(0, h, band))
+    with ThreadPoolExecutor(max_workers=_THREADS) as pool:   # numpy releases the GIL
+        pending = [pool.submit(one_band, y0) for y0 in starts[:_THREADS]]
+        for i in range(len(starts)):
+            frac = pending[i].result()
+            pending[i] = None
+            if i + _THREADS < len(starts):
+                pending.append(pool.submit(one_band, starts[i + _THREADS]))
+            if sink is not None:
+                sink(lanes, frac)
+            else:
+                frac_all[lanes:lanes + len(frac)] = frac
+            lanes += len(frac)
+    if lanes != n:
+        raise AssertionError(f"film set: {lanes} points in the bands, expected {n}")
+    start = np.zeros(w * h + 1, np.int64)
+    np.cumsum(counts, out=start[1:])
+    first = np.arange(w * h, dtype=np.int64) * spw
+    hint = np.searchsorted(start[1:], first, side="right")
+    return FilmSet(width=w, height=h, spw=spw, count=n, start=start.astype(np.uint32),
+                   hint=hint.astype(np.uint32), frac=frac_all)
