@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from trihex.errors import TrihexError
+from trihex.plugins.filmsize import sample_grid
 from trihex.resources import scenes_dir
 
 FILTERS = ("box", "gaussian")
@@ -336,18 +337,6 @@ def prepare(path: Path, project: bool, label: str, sensor: str | None = None,
     spec.key = _digest({"xml": xml, "files": hashes, "params": params, "variant": variant,
                         "mitsuba": mi.__version__})
     return spec
-
-
-def sample_grid(film, adjoint: bool = False) -> tuple[int, int]:
-    """The pixel grid Mitsuba samples for a film: its crop size, plus twice the filter's
-    border with ``sample_border``; the full film size for an adjoint integrator (ptracer)."""
-    if adjoint:
-        return tuple(int(v) for v in film.size())
-    w, h = (int(v) for v in film.crop_size())
-    if film.sample_border():
-        b = 2 * int(film.rfilter().border_size())
-        w, h = w + b, h + b
-    return w, h
 
 
 def _filter_name(rfilter) -> str:
