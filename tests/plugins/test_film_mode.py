@@ -215,7 +215,10 @@ def test07_seed_0_1_after_render_and_reproducible(llvm):
     assert v.shape == (2, 1) and 0 <= v.min() and v.max() < 1
     b = np.array(mi.render(sc, seed=4))
     c = np.array(mi.render(sc, seed=5))
-    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    # same seed: the same samples; a non-box filter's splats are summed in thread order, so
+    # Mitsuba's image agrees only to float rounding (multijitter too), not bit for bit
+    assert np.allclose(a, b, rtol=1e-5, atol=1e-6)
+    assert np.abs(a - c).max() > 100 * max(np.abs(a - b).max(), 1e-6)
     assert "film=24x16, samples_per_wavefront=8" in str(s)
 
 
