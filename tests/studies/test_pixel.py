@@ -14,6 +14,8 @@ from helpers import llvm_only, one_line_error, run
     (["--spp", "4,x"], "--spp"),
     (["--spp", "0"], "--spp"),
     (["--samplers", "trihex:"], "unknown sampler"),
+    (["--samplers", "trihex-film:"], "unknown sampler"),
+    (["--filter", "box,tent"], "unknown filter 'tent'"),
 ])
 def test01_bad_arguments(tmp_path, args, message):
     res = run("study", "pixel", *args, "--out", str(tmp_path / "o"))
@@ -52,3 +54,27 @@ def test03_trihex_with_another_table(tmp_path):
         rd.load_scene("aa_checker", "independent:step", 4, 16)
     with pytest.raises(Exception, match="nosuch"):
         rd.load_scene("aa_checker", "trihex:nosuch", 4, 16)
+
+
+@llvm_only
+def test04_film_mode_next_to_trihex_under_both_filters(tmp_path):
+    """--filter box,gaussian: every scene once per filter (SCENE_FILTER); trihex-film runs
+    only under the gaussian (under a box it would repeat trihex) and there beats per-pixel
+    trihex on anti-aliasing; its bias check is keyed SCENE|trihex-film."""
+    out = tmp_path / "o"
+    res = run("study", "pixel", "--scenes", "aa_checker", "--samplers", "trihex,trihex-film",
+              "--spp", "16", "--seeds", "2", "--res", "32", "--filter", "box,gaussian",
+              "--ref-spp", "1024", "--bias-renders", "2", "--quiet", "--out", str(out))
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "2 skipped" in res.stdout
+    rows = list(csv.DictReader(open(out / "pixel.csv")))
+    cells = {(r["scene"], r["sampler"], r["filter"]) for r in rows}
+    assert cells == {("aa_checker_box", "trihex", "box"),
+                     ("aa_checker_gaussian", "trihex", "gaussian"),
+                     ("aa_checker_gaussian", "trihex-film", "gaussian")}
+    mse = {s: sum(float(r["mse"]) for r in rows if r["sampler"] == s
+                  and r["filter"] == "gaussian") for s in ("trihex", "trihex-film")}
+    assert mse["trihex-film"] < 0.9 * mse["trihex"]
+    bias = json.loads((out / "pixel_summary.json").read_text())["bias"]
+    assert set(bias) == {"aa_checker_box", "aa_checker_gaussian",
+                         "aa_checker_gaussian|trihex-film"}

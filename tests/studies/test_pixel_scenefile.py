@@ -41,6 +41,12 @@ def test01_sampler_edit_keeps_the_users_properties_only_for_the_same_type(tmp_pa
     props = {c.get("name"): c.get("value") for c in other}
     assert other.get("type") == "trihex" and props == {
         "sample_count": "4", "seed": "0", "table": "step", "film_width": "8", "film_height": "6"}
+    film = _sampler(scenefile.with_sampler(xml, "trihex-film", 4))
+    props = {c.get("name"): c.get("value") for c in film}
+    assert film.get("type") == "trihex" and props["mode"] == "film"
+    back = _sampler(scenefile.with_sampler(scenefile.with_sampler(xml, "trihex-film", 4),
+                                           "trihex", 4))
+    assert "mode" not in {c.get("name") for c in back}       # the label sets the mode
     root = scenefile._parse(path)
     assert scenefile.choose_sensor(root, path, "1").get("id") == "right"
 

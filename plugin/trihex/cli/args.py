@@ -72,11 +72,12 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-def names(text: str, valid, what: str, open_prefix: str | None = None) -> list[str]:
-    """Comma-separated names, each in ``valid`` (or starting with ``open_prefix``)."""
+def names(text: str, valid, what: str, open_prefix: str | tuple = ()) -> list[str]:
+    """Comma-separated names, each in ``valid`` (or starting with an ``open_prefix``)."""
     items = [t.strip() for t in text.split(",") if t.strip()]
+    prefixes = (open_prefix,) if isinstance(open_prefix, str) else open_prefix
     bad = [t for t in items if t not in valid
-           and not (open_prefix and t.startswith(open_prefix) and len(t) > len(open_prefix))]
+           and not any(t.startswith(p) and len(t) > len(p) for p in prefixes)]
     if bad or not items:
         raise TrihexError(f"unknown {what} '{','.join(bad) or text}'; valid: {', '.join(valid)}")
     return items

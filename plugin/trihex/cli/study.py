@@ -9,6 +9,9 @@ from trihex.cli.args import int_list, names, non_negative_int, point_count, posi
 from trihex.errors import TrihexError
 from trihex.fileio import output_dir
 
+#: Reconstruction filters of ``study pixel --filter``.
+FILTERS = ("box", "gaussian")
+
 _OUT = "results/study"
 
 
@@ -160,6 +163,16 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _filters(text: str) -> tuple[str, ...]:
+    """--filter: 'box', 'gaussian' or both, comma-separated."""
+    items = tuple(dict.fromkeys(t.strip() for t in text.split(",") if t.strip()))
+    bad = [t for t in items if t not in FILTERS]
+    if bad or not items:
+        raise argparse.ArgumentTypeError(f"unknown filter '{','.join(bad) or text}'; valid: "
+                                         f"{', '.join(FILTERS)} (or both, comma-separated)")
+    return items
+
+
 def _add_pixel(studies):
     from trihex.studies.render import SCENES
     q = studies.add_parser("pixel", help="Mitsuba renders of scenes with every sampler",
@@ -184,16 +197,18 @@ def _add_pixel(studies):
                    help="the sensor to render (id or index) in scenes with several")
     q.add_argument("--samplers", default=None,
                    help="comma-separated samplers (default all); trihex:TABLE is trihex with "
-                   "another offset table, e.g. trihex:step")
+                   "another offset table, e.g. trihex:step; trihex-film[:TABLE] is trihex in "
+                   "film mode (one set over the film; not rendered under a box filter)")
     _render_options(q, seeds=4, res=None)
     q.add_argument("--res", type=_resolution, default=None, metavar="N|WxH",
                    help="film size: N (project scenes N x N; a --scene file width N at its "
                    "own aspect) or WxH (default: 128 for project scenes, a file's own size)")
     q.add_argument("--crop", type=_crop, default=None, metavar="X,Y,W,H",
                    help="render only this window of the film (pixels)")
-    q.add_argument("--filter", choices=("box", "gaussian"), default=None,
-                   help="reconstruction filter (default: box for project scenes; a --scene "
-                   "file keeps its own)")
+    q.add_argument("--filter", type=_filters, default=None, metavar="box|gaussian",
+                   help="reconstruction filter, or both (box,gaussian: every scene once per "
+                   "filter, labelled SCENE_FILTER); default: box for project scenes, a "
+                   "--scene file keeps its own")
     q.add_argument("--ref-spp", type=_ref_spp, default=None, metavar="N|auto",
                    help="reference spp (default auto: noise below 2 %% of the smallest MSE, "
                    "from a pilot; project scenes at least 8192, aa_checker 16384)")
@@ -218,8 +233,8 @@ def _run_pixel(args) -> None:
         scenes = names(args.scenes, list(rd.SCENES), "scene")
     else:
         scenes = [] if args.scene else list(rd.SCENES)
-    samplers = names(args.samplers, SAMPLERS, "sampler", "trihex:") if args.samplers \
-        else list(SAMPLERS)
+    samplers = names(args.samplers, SAMPLERS, "sampler", ("trihex:", "trihex-film:")) \
+        if args.samplers else list(SAMPLERS)
     if args.workers is not None and args.scheduler is not None:
         raise TrihexError("give --workers (a local Dask cluster) or --scheduler (an existing "
                           "one), not both")
@@ -248,7 +263,7 @@ def _run_pixel(args) -> None:
     others = ", ".join(f"{c[k]} {k}" for k in ("pilot renders", "reference renders",
                                               "bias renders", "image renders") if c[k])
     print(f"cells: {c['rendered']} rendered, {c['done']} already done, {c['skipped']} skipped "
-          f"(spp the sampler rounds); {others or 'no other renders'}; {st.backend}")
+          f"(spp the sampler rounds, film mode under a box filter); {others or 'no other renders'}; {st.backend}")
     print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'} (cells: "
           f"{out / 'pixel_cells.jsonl'})")
 

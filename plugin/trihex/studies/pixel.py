@@ -16,7 +16,10 @@ cells it has not got, and an interrupted run loses only the cells in flight. Cel
 this process or on Dask (``trihex.studies.parallel``) with the same numbers. The CSV has one
 row per render (scene, sampler, spp, seed, mse, seconds, filter, res, ref_spp). Render seeds
 are spaced by 2^24 so that the built-in samplers' per-pixel hashes (TEA(key, spp * pixel +
-seed)) never repeat across seeds. Charts: MSE vs spp, MSE vs wall time, and the radially
+seed)) never repeat across seeds. Samplers are Mitsuba's, ``trihex[:TABLE]`` and
+``trihex-film[:TABLE]`` (the trihex sampler in film mode; not rendered under a box filter,
+where it would fall back to trihex's per-pixel sets); ``--filter box,gaussian`` studies every
+scene under both filters (labels SCENE_box, SCENE_gaussian). Charts: MSE vs spp, MSE vs wall time, and the radially
 averaged power spectrum of the error image (trihex vs independent) at one spp; a verdict per
 scene names the sampler that reaches a given MSE in the least render time.
 """
@@ -40,13 +43,13 @@ from trihex.studies import cells, parallel, scenefile  # noqa: E402
 from trihex.studies import render as rd  # noqa: E402
 from trihex.studies.cells import SEED_STRIDE  # noqa: E402  (re-exported for the envmap study)
 
-SAMPLERS = rd.BUILTIN_SAMPLERS + ("trihex",)
+SAMPLERS = rd.BUILTIN_SAMPLERS + ("trihex", rd.FILM_SAMPLER)
 REFERENCE_SAMPLER = "multijitter"
 REFERENCE_SPP = {"aa_checker": 16384}
 REFERENCE_SPP_DEFAULT = 8192
 COLORS = {"independent": "0.55", "stratified": "tab:olive", "multijitter": "tab:blue",
           "orthogonal": "tab:purple", "ldsampler": "tab:green", "trihex": "tab:red",
-          "trihex_envmap": "tab:orange"}
+          rd.FILM_SAMPLER: "tab:brown", "trihex_envmap": "tab:orange"}
 
 
 def read_exr(path: Path) -> np.ndarray:
@@ -101,7 +104,8 @@ def chunk_seed(k: int) -> int:
 @dataclass
 class Study:
     """What a pixel study measured: the CSV rows, bias checks, references, verdicts and how
-    many cells were rendered now, found done, or skipped (a count the sampler rounds)."""
+    many cells were rendered now, found done, or skipped (a count the sampler rounds, or
+    film mode under a box filter: see ``in_study``)."""
     rows: list
     bias: dict
     references: dict
@@ -111,20 +115,24 @@ class Study:
 
 
 def scene_specs(names=(), files=(), sensor: str | None = None, res: tuple | None = None,
-                crop: tuple | None = None, filt: str | None = None,
+                crop: tuple | None = None, filt: str | tuple | None = None,
                 variant: str = rd.DEFAULT_VARIANT) -> list[scenefile.SceneSpec]:
     """Project scenes by name and scene files (paths, or project names), parsed, edited and
-    test-loaded (errors in one line, before any output)."""
+    test-loaded (errors in one line, before any output). ``filt``: a reconstruction filter
+    or several; with several, every scene comes once per filter, labelled SCENE_FILTER."""
     rd.use_variant(variant)
     entries = [((scenes_dir() / f"{n}.xml").resolve(), True) for n in names]
     entries += [scenefile.resolve(f) for f in files]
+    filters = [filt] if filt is None or isinstance(filt, str) else list(filt)
     specs = []
     for (path, project), label in zip(entries, scenefile.labels(entries)):
-        spec = scenefile.prepare(path, project, label, sensor=sensor, res=res, crop=crop,
-                                 filt=filt, variant=variant, ref_sampler=REFERENCE_SAMPLER)
-        spec.min_chunks = (REFERENCE_SPP.get(label, REFERENCE_SPP_DEFAULT) // REF_CHUNK
-                           if project else MIN_CHUNKS_FILE)
-        specs.append(spec)
+        for f in filters:
+            spec = scenefile.prepare(path, project, label if len(filters) == 1 else
+                                     f"{label}_{f}", sensor=sensor, res=res, crop=crop,
+                                     filt=f, variant=variant, ref_sampler=REFERENCE_SAMPLER)
+            spec.min_chunks = (REFERENCE_SPP.get(label, REFERENCE_SPP_DEFAULT) // REF_CHUNK
+                               if project else MIN_CHUNKS_FILE)
+            specs.append(spec)
     return specs
 
 
@@ -137,9 +145,9 @@ def sampler_counts(samplers, spps) -> dict:
     out = {}
     try:
         for label in samplers:
-            kind, _, table = label.partition(":")
+            kind, table, extra = rd.sampler_parts(label)
             for spp in spps:
-                props = {"type": kind, "sample_count": int(spp)}
+                props = {"type": kind, "sample_count": int(spp), **extra}
                 if table:
                     props["table"] = table
                 try:
@@ -156,7 +164,7 @@ def sampler_fingerprint(label: str) -> str:
     """What a sampler's renders depend on besides the scene: Mitsuba's version (in the scene
     key) for the built-ins; for trihex also its code (plugins, runtime, sampling) and table,
     so cells rendered by an older trihex are not taken for new ones."""
-    kind, _, table = label.partition(":")
+    kind, table, _ = rd.sampler_parts(label)
     if kind != "trihex":
         return kind
     import hashlib
@@ -190,6 +198,13 @@ def _image_task(spec, sampler: str, spp: int, seed: int, variant: str) -> dict:
             "variant": variant}
 
 
+def in_study(spec, sampler: str, spp: int, accepts: dict) -> bool:
+    """Whether a cell is rendered: the sampler makes exactly ``spp``, and film mode only
+    under a filter other than the box (with a box Mitsuba credits each sample to its lane's
+    pixel, and the sampler falls back to its per-pixel sets: the cell would repeat trihex)."""
+    return accepts[(sampler, spp)] and not (rd.film_mode(sampler) and spec.filter == "box")
+
+
 def _reference_plan(specs, samplers, spps, accepts, ref_spp, be, variant, refdir, progress,
                     counts):
     """Per scene (label): (chunk spp, chunks, pilot). An explicit ``ref_spp`` is split into
@@ -215,7 +230,7 @@ def _reference_plan(specs, samplers, spps, accepts, ref_spp, be, variant, refdir
     wanted = {}                                # (label, sampler) -> (key, spp, seeds)
     for spec in specs:
         for s in samplers:
-            ok = [p for p in spps if accepts[(s, p)]]
+            ok = [p for p in spps if in_study(spec, s, p, accepts)]
             if ok:
                 top = max(ok)
                 wanted[(spec.label, s)] = (scenefile.digest(spec.key, sampler_fingerprint(s),
@@ -337,19 +352,22 @@ def _designated(sampler: str) -> bool:
     return sampler in ("independent", "multijitter") or sampler.startswith("trihex")
 
 
-def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts, spp=16,
-          sampler="trihex") -> dict:
-    """z-scores of the mean of ``renders`` trihex renders against each reference (see
-    ``bias_check``), cached in pixel_bias.json."""
-    if renders <= 1 or sampler not in samplers:
+def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
+          spp=16) -> dict:
+    """z-scores of the mean of ``renders`` renders against each reference (see
+    ``bias_check``) for trihex (keyed by scene) and film mode (keyed 'SCENE|trihex-film',
+    where the filter lets it run), cached in pixel_bias.json."""
+    jobs = [(spec, s) for s in ("trihex", rd.FILM_SAMPLER) if s in samplers
+            for spec in specs if in_study(spec, s, spp, {(s, spp): True})]
+    if renders <= 1 or not jobs:
         return {}
     path = out / "pixel_bias.json"
     cache = _read_json(path)
-    keys = {s.label: scenefile.digest(s.key, refs[s.label]["key"], sampler_fingerprint(sampler),
-                                      spp, renders, BIAS_SEED, "bias-v1") for s in specs}
-    todo = [s for s in specs if keys[s.label] not in cache]
-    items = [(_image_task(s, sampler, spp, BIAS_SEED + SEED_STRIDE * k, variant),)
-             for s in todo for k in range(renders)]
+    keys = [scenefile.digest(spec.key, refs[spec.label]["key"], sampler_fingerprint(s), spp,
+                             renders, BIAS_SEED, "bias-v1") for spec, s in jobs]
+    todo = [j for j, key in enumerate(keys) if key not in cache]
+    items = [(_image_task(jobs[j][0], jobs[j][1], spp, BIAS_SEED + SEED_STRIDE * k, variant),)
+             for j in todo for k in range(renders)]
     imgs: dict = {}
     bar = tqdm(total=len(items), desc="bias", disable=not progress, leave=False)
     for i, (img, _) in be.run(cells.render_image, items):
@@ -357,12 +375,13 @@ def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts, sp
         counts["bias renders"] += 1
         bar.update(1)
     bar.close()
-    for n, s in enumerate(todo):
+    for n, j in enumerate(todo):
         stack = np.stack([imgs[n * renders + k] for k in range(renders)])
-        cache[keys[s.label]] = bias_stats(stack, refs[s.label]["image"], spp)
+        cache[keys[j]] = bias_stats(stack, refs[jobs[j][0].label]["image"], spp)
     if todo:
         _write_json(path, cache)
-    return {s.label: cache[keys[s.label]] for s in specs}
+    return {(spec.label if s == "trihex" else f"{spec.label}|{s}"): cache[key]
+            for (spec, s), key in zip(jobs, keys)}
 
 
 def bias_stats(imgs: np.ndarray, ref: np.ndarray, spp: int) -> dict:
@@ -412,7 +431,7 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                 for s in samplers:
                     for spp in spps:
                         for k in range(seeds):
-                            if not accepts[(s, spp)]:
+                            if not in_study(spec, s, spp, accepts):
                                 counts["skipped"] += 1
                                 continue
                             key = scenefile.digest(spec.key, ref["key"], prints[s], spp, k,
@@ -461,7 +480,7 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
         ref = refs[spec.label]
         for s in samplers:
             for spp in spps:
-                if not accepts[(s, spp)]:
+                if not in_study(spec, s, spp, accepts):
                     continue
                 for k in range(seeds):
                     rec = ledger.records[scenefile.digest(spec.key, ref["key"], prints[s],

@@ -52,13 +52,31 @@ def use_variant(variant: str = DEFAULT_VARIANT):
 
 #: Method (b) of the envmap study: the trihex sampler handing slots to ``trihex_envmap``.
 ADAPTIVE_LIGHT = "trihex_envmap"
+#: Study label of the trihex sampler in film mode (``mode="film"``); 'trihex-film:TABLE' too.
+FILM_SAMPLER = "trihex-film"
+
+
+def sampler_parts(label: str) -> tuple[str, str, dict]:
+    """(Mitsuba sampler type, table or '', extra string properties) of a study sampler
+    label: a built-in name, 'trihex[:TABLE]', or 'trihex-film[:TABLE]' (the trihex sampler
+    with ``mode`` 'film')."""
+    kind, _, table = label.partition(":")
+    if kind == FILM_SAMPLER:
+        return "trihex", table, {"mode": "film"}
+    return kind, table, {}
+
+
+def film_mode(label: str) -> bool:
+    """Whether a study sampler label is the trihex sampler in film mode."""
+    return label.partition(":")[0] == FILM_SAMPLER
 
 
 def load_scene(name: str, sampler: str, spp: int, res: int, light_seed: int = 0, **params):
     """Load ``scenes/NAME.xml`` with the sampler type, spp and resolution substituted.
 
     ``sampler`` 'trihex:TABLE' is the trihex sampler reading offset table TABLE (e.g.
-    'trihex:step'); its ``table`` property is added to the scene's sampler element.
+    'trihex:step'); its ``table`` property is added to the scene's sampler element;
+    'trihex-film[:TABLE]' adds ``mode`` 'film' too (see ``sampler_parts``).
     ``sampler`` 'trihex_envmap' (environment scenes with the ``direct`` integrator) swaps
     the scene's ``envmap`` for ``trihex_envmap`` with sample_count = spp x emitter_samples
     and gives the trihex sampler the matching ``emitter_slots`` (2D dimensions 1..K);
@@ -68,11 +86,11 @@ def load_scene(name: str, sampler: str, spp: int, res: int, light_seed: int = 0,
     path = scenes_dir() / f"{name}.xml"
     if not path.is_file():
         raise RenderError(f"unknown scene '{name}' (no {path}); valid: {', '.join(SCENES)}")
-    kind, _, table = sampler.partition(":")
+    kind, table, props = sampler_parts(sampler)
     adaptive = kind == ADAPTIVE_LIGHT
     values = dict(sampler="trihex" if adaptive else kind, spp=spp, res=res,
                   **{k: str(v) for k, v in params.items()})
-    if not table and not adaptive:
+    if not table and not adaptive and not props:
         return mi.load_file(str(path), **values)
     if table and kind not in ("trihex", ADAPTIVE_LIGHT):
         raise RenderError(f"sampler '{sampler}': only trihex takes a table (trihex:TABLE)")
@@ -81,6 +99,7 @@ def load_scene(name: str, sampler: str, spp: int, res: int, light_seed: int = 0,
     if count not in xml:
         raise RenderError(f"scene {path} has no '{count}' sampler line to attach a table to")
     extra = f'<string name="table" value="{table}"/>' if table else ""
+    extra += "".join(f'<string name="{k}" value="{v}"/>' for k, v in props.items())
     if adaptive:
         emitter = '<emitter type="envmap">'
         if emitter not in xml or 'type="direct"' not in xml:

@@ -32,6 +32,7 @@ from pathlib import Path
 from trihex.errors import TrihexError
 from trihex.plugins.filmsize import sample_grid
 from trihex.resources import scenes_dir
+from trihex.studies.render import sampler_parts
 
 FILTERS = ("box", "gaussian")
 
@@ -203,15 +204,17 @@ def _defaults(root: ET.Element) -> dict:
 def with_sampler(xml: str, sampler: str, spp: int, grid: tuple | None = None,
                  film_props: bool = False) -> str:
     """The scene text with its (only) sensor's sampler set to ``sampler`` ('trihex:TABLE' adds
-    ``table``), ``sample_count`` = spp and ``seed`` 0. The old sampler's other properties
-    stay when its type is unchanged. ``film_props`` (a trihex sampler that takes them): the
+    ``table``; 'trihex-film' is trihex with ``mode`` 'film'), ``sample_count`` = spp and
+    ``seed`` 0. The old sampler's other properties stay when its type is unchanged (a trihex
+    sampler's ``mode`` is the label's). ``film_props`` (a trihex sampler that takes them): the
     sample grid ``grid`` as ``film_width``/``film_height``."""
     root = ET.fromstring(xml)
     sensor = next(c for c in root if c.tag == "sensor")
-    kind, _, table = sampler.partition(":")
+    kind, table, props = sampler_parts(sampler)
     old = next((c for c in sensor if c.tag == "sampler"), None)
     index = list(sensor).index(old) if old is not None else 0
-    keep = [c for c in old if c.get("name") not in ("sample_count", "seed")] \
+    own = ("sample_count", "seed") + (("mode",) if kind == "trihex" else ())   # the label's
+    keep = [c for c in old if c.get("name") not in own] \
         if old is not None and old.get("type") == kind else []
     if old is not None:
         sensor.remove(old)
@@ -225,6 +228,8 @@ def with_sampler(xml: str, sampler: str, spp: int, grid: tuple | None = None,
             new.append(copy.deepcopy(c))
     if table:
         ET.SubElement(new, "string", name="table", value=table)
+    for name, value in props.items():
+        ET.SubElement(new, "string", name=name, value=value)
     if film_props and grid is not None:
         ET.SubElement(new, "integer", name="film_width", value=str(int(grid[0])))
         ET.SubElement(new, "integer", name="film_height", value=str(int(grid[1])))
@@ -239,7 +244,7 @@ def trihex_takes_film() -> bool:
 
 
 def sampler_xml(spec: SceneSpec, sampler: str, spp: int) -> str:
-    film = sampler.partition(":")[0] == "trihex" and trihex_takes_film()
+    film = sampler_parts(sampler)[0] == "trihex" and trihex_takes_film()
     return with_sampler(spec.xml, sampler, spp, spec.grid, film)
 
 
