@@ -47,7 +47,8 @@ demo: setup
 
 bench: setup
 	mkdir -p results/bench
-	$(WITH_LLVM) $(BIN)/trihex bench --render --process --density scenes/envmaps/sunset.exr \
+	$(WITH_LLVM) $(BIN)/trihex bench --render --process --process-film 64 \
+	  --density scenes/envmaps/sunset.exr \
 	  --tables blue-type,step,ramp,blue --chart results/bench/throughput.png
 
 clean:

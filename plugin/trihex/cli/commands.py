@@ -148,6 +148,9 @@ def add_bench(sub) -> None:
                    "with the trihex cache fresh and warm, and their peak memory")
     p.add_argument("--process-spp", type=int_list, default=[16, 64, 256],
                    help="spp of --process (default 16,64,256)")
+    p.add_argument("--process-film", type=int_list, default=[], metavar="SPP,...",
+                   help="also time film mode (trihex-film) against multijitter, both with a "
+                   "gaussian filter, whole-process as --process, at these spp (e.g. 64)")
     p.add_argument("--pairs", type=positive_int, default=5,
                    help="interleaved pairs per --process figure (default 5)")
     p.add_argument("--chart", default=None,
@@ -190,9 +193,13 @@ def run_bench(args) -> None:
             print(f"{r['n']:>9} {r['uniform']:>12.2f} {r['adaptive']:>13.2f} {r['numpy']:>10.1f} "
                   f"{r['uniform'] / r['numpy']:>16.3f}")
         print(f"wrote {chart}")
-    if args.process:
-        bench.print_process_rows(bench.render_process(spps=tuple(args.process_spp),
-                                                      pairs=args.pairs))
+    if args.process or args.process_film:
+        rows = bench.render_process(spps=tuple(args.process_spp), pairs=args.pairs) \
+            if args.process else []
+        if args.process_film:
+            rows += bench.render_process(spps=tuple(args.process_film), pairs=args.pairs,
+                                         rfilter="gaussian")
+        bench.print_process_rows(rows)
     if args.render:
         bench.print_render_rows(
             bench.render_overhead(repeats=args.repeats)

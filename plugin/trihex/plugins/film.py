@@ -24,7 +24,8 @@ enough, offsets read in the column of its kept count), with three changes:
   another s0, or a denser placement.
 * **Compact, in bands.** Parents are kept in about 20 bytes each (anchor, LUT row, key);
   their children are built band of rows by band (about ``BAND_POINTS`` points at a time,
-  on a few threads), sorted by pixel with 16-bit keys, and leave as 2 bytes a point: the
+  on a few threads), sorted by pixel as one 32-bit word a point (pixel in the band, then
+  the position: a pixel's points come ordered by position), and leave as 2 bytes a point: the
   position inside its pixel in 1/256 (the sampler adds a uniform jitter inside the 1/256
   cell, so the quantization moves no density); ``start`` (the first point of every pixel)
   and ``hint`` (the pixel of every lane pixel's first lane) locate them. The LUT is read
@@ -264,10 +265,10 @@ class _Positions:
         self.lut, self.rules = lut, rules
         self.packed = getattr(lut, "packed", None)
         self._cols: dict[int, np.ndarray] = {}
+        self._reach: dict[int, float] = {}
         cp = rules.child_position[:, :COLUMNS]
         if self.packed is not None and lut.row_type is not None:
             self.rows_of = lambda states, types: lut.key_of_state[states]
-            self.reach = max(float(np.abs(self._column(c)).max()) for c in range(COLUMNS))
             return
         self.packed = None
         table, folded = lut.position_table(rules)
@@ -282,13 +283,20 @@ class _Positions:
             lookup[pair_row, pair_type] = np.arange(len(pair_row))
             self.table = table[pair_row] + cp[pair_type][:, None, :]
             self.rows_of = lambda states, types: lookup[lut.key_of_state[states], types]
-        self.reach = float(np.abs(self.table).max())
 
     def column(self, c: int) -> np.ndarray:
         """(R, 36) positions of column ``c`` (cached: a set reads two or three columns)."""
         if c not in self._cols:
             self._cols[c] = self._column(c)
         return self._cols[c]
+
+    def reach(self, lo: int, hi: int) -> float:
+        """The largest |position| over columns lo..hi (level-L units; cached per column):
+        how far a parent's children in those columns lie from its anchor."""
+        for c in range(lo, hi + 1):
+            if c not in self._reach:
+                self._reach[c] = float(np.abs(self.column(c)).max())
+        return max(self._reach[c] for c in range(lo, hi + 1))
 
     def _column(self, c: int) -> np.ndarray:
         if self.packed is None:
@@ -325,7 +333,6 @@ def film_set(width: int, height: int, spw: int, seed, lut: Lut, sink=None) -> Fi
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     rotation = 0.0 if lut.fixed_orientation else None
     target = n * side * side / (w * h)                        # points per unit square
-    reach_units = pos.reach * 1.0001 + 1e-9
     for _ in range(40):
         level, _c, spacing = _levels(target, rules.root_radius, UNIFORM_C)
         level = max(level, 1)
@@ -335,15 +342,20 @@ def film_set(width: int, height: int, spw: int, seed, lut: Lut, sink=None) -> Fi
         # would sit at nearly the same place on the film in every render)
         pl = place(rules, spacing, rng, rotation, need=_NEED, level=level + ROOT_LEVELS)
         a_px = pl.scale * side
-        reach_px = reach_units * abs(a_px)
-        par = _parents(lut, pl, pos.rows_of, reach_px, w, h, side, rng)
+        par, par_reach = None, 0.0
         s0 = min(int(np.floor(UNIFORM_C)), COLUMNS - 1)
         tried = set()
         while 0 <= s0 <= COLUMNS - 1 and s0 not in tried:
             tried.add(s0)
+            # the parents' margin: the reach of the columns this s0 reads (s0 - 1, s0)
+            reach_px = (pos.reach(max(s0 - 1, 0), s0) * 1.0001 + 1e-9) * abs(a_px)
+            if reach_px > par_reach:
+                par, par_reach = _parents(lut, pl, pos.rows_of, reach_px, w, h, side,
+                                          rng), reach_px
             res = _select(par, pos, a_px, s0, n, w, h)
             if isinstance(res, tuple):
-                return _assemble(par, pos, a_px, reach_px, s0, res, w, h, int(spw), n, sink)
+                return _assemble(par, pos, a_px, par_reach, s0, res, w, h, int(spw), n,
+                                 sink)
             s0 += -1 if res == "low" else 1
         target *= 1.25                                        # as the runtime: denser
     raise RuntimeError(f"could not place {n} film points")
@@ -383,16 +395,16 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     border = np.argsort(b_rows, kind="stable")
     bpts, b_rows = bpts[border], b_rows[border]
     reach_rows = int(np.ceil(reach_px)) + 1
-    # bands of at most 2^16 pixels (uint16 sort keys) and about BAND_POINTS points
+    # bands of at most 2^16 pixels (32-bit sort words) and about BAND_POINTS points
     band = max(1, min(h, (1 << 16) // w, BAND_POINTS // (w * spw)))
     counts = np.zeros(w * h, np.int64)
     frac_all = None if sink is not None else np.empty((n, 2), np.uint8)
-    hmax = np.nextafter(np.float32(h), np.float32(0))
-    wmax = np.nextafter(np.float32(w), np.float32(0))
+    ymax, xmax = np.int32(256 * h - 1), np.int32(256 * w - 1)
 
     def one_band(y0: int) -> np.ndarray:
         """(m, 2) uint8 in-pixel positions of the points of rows y0 .. y0 + band - 1,
-        sorted by pixel; fills their pixels' counts."""
+        sorted by pixel; fills their pixels' counts. Positions go to fixed point (1/256
+        pixel: pixel = value >> 8, position in it = value & 255)."""
         y1 = min(h, y0 + band)
         lo, hi = np.searchsorted(arow, np.array([y0 - reach_rows, y1 + reach_rows], np.int32))
         r, kk = rows_s[lo:hi], kk_s[lo:hi]
@@ -403,24 +415,33 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
         blo, bhi = np.searchsorted(b_rows, np.array([y0, y1], np.int32))
         y = np.concatenate([y.ravel(), bpts.imag[blo:bhi].astype(np.float32)])
         x = np.concatenate([x.ravel(), bpts.real[blo:bhi].astype(np.float32)])
-        if y0 == 0:                                           # float32 rounding at the edges
-            y[(y < 0) & (y > -0.5)] = 0
-        if y1 == h:
-            np.minimum(y, hmax, out=y)
-        iy = np.floor(y).astype(np.int32)
-        mine = (iy >= y0) & (iy < y1)
-        x, y, iy = x[mine], y[mine], iy[mine]
-        np.clip(x, 0, wmax, out=x)
-        ix = x.astype(np.int32)                               # x >= 0: truncation = floor
-        key = (iy - y0) * w + ix
-        srt = np.argsort(key.astype(np.uint16) if band * w <= 1 << 16 else key, kind="stable")
-        frac = np.empty((len(x), 2), np.uint8)
-        x -= ix
-        y -= iy
-        frac[:, 0] = np.minimum(x[srt] * 256.0, 255.0)
-        frac[:, 1] = np.minimum(y[srt] * 256.0, 255.0)
-        counts[y0 * w:y1 * w] = np.bincount(key, minlength=(y1 - y0) * w)
-        return frac
+        # every point lies on the film (interior parents' children by their margin,
+        # boundary points by test): values past its edges are float32 rounding, and the
+        # truncation to fixed point and the clamps put them on the edge pixels
+        y *= 256
+        x *= 256
+        fy = y.astype(np.int32)
+        fx = x.astype(np.int32)
+        del x, y
+        np.minimum(fy, ymax, out=fy)
+        np.clip(fx, 0, xmax, out=fx)
+        mine = ((fy >> 8) - y0).view(np.uint32) < np.uint32(y1 - y0)   # rows y0 .. y1 - 1
+        fy, fx = fy[mine], fx[mine]
+        # one word a point: pixel in the band (high bits), y byte, x byte; sorted by value
+        # (SIMD sort), so the points of a pixel stay together, ordered by position
+        npix = (y1 - y0) * w
+        wide = npix > 1 << 16
+        word = (((fy >> 8) - y0) * w + (fx >> 8)).astype(np.uint64 if wide else np.uint32)
+        word <<= 16
+        fx &= 0xFF
+        fy &= 0xFF
+        fx |= fy << 8
+        word |= fx.astype(word.dtype)
+        del fx, fy
+        word.sort()
+        first = np.searchsorted(word, np.arange(npix, dtype=word.dtype) << 16)
+        counts[y0 * w:y1 * w] = np.diff(np.append(first, len(word)))
+        return word.astype("<u2").view(np.uint8).reshape(-1, 2)
 
     lanes = 0
     starts = list(range(0, h, band))

@@ -101,19 +101,21 @@ stationary blue-noise set.
 
 * **The other dimensions** keep per-pixel trihex sets, but of the pixel the lane's film
   point lies in: pixel q holding n_q points (n_q varies around spw) gives its points ranks
-  0 .. n_q - 1, and rank r draws point ``permute_kensler(r, n_q)`` of a bank set of exactly
-  n_q points (banks of every size the film set needs, cached like the main bank), shifted
-  as in pixel mode; ``next_1d`` stratifies over n_q. So every pixel holds complete
+  0 .. n_q - 1 (by their position in the pixel), and rank r draws point r of a bank set of
+  exactly n_q points, shifted as in pixel mode, or stratum r of a random permutation of
+  0 .. n_q - 1 (``next_1d``). The banks hold every size the film set needs, with a quarter of
+  ``sets`` each (``film_sets``), each set's points in a random order and a random
+  permutation per set (``film_bank``), cached like the main bank: the set, chosen per pixel
+  and dimension, stands in for a per-lane permutation. So every pixel holds complete
   stratified sets in every dimension, as in pixel mode. (Keying them by the lane's pixel,
   whose film point may lie pixels away, gave 1.49x multijitter's MSE on ``direct_area`` at
-  64 spp with a Gaussian filter; these sets 1.04-1.07x, pixel mode 1.07x.)
+  64 spp with a Gaussian filter; these sets 1.02-1.23x, pixel mode 1.05-1.26x.)
 * **Cost.** Per lane, once per pass: 2 bytes (the point's position in its pixel, 1/256 plus
   a hashed jitter inside the cell), per pixel 8 bytes (``start``, ``hint``); lane l finds its
   pixel from the hint with a short symbolic loop, and the film offset, pixel, rank, count and
   bank offset are computed once per lane (attributes that the integrators' loops carry as
-  state); a later dimension costs what it costs in pixel mode plus the cycle walking of a
-  permutation whose length n_q is no power of two. The set is built in numpy on the host
-  (about 70 ns a point on one core) in bands of rows.
+  state); a later dimension costs what it costs in pixel mode, less its permutation. The set
+  is built in numpy on the host (about 30 ns a point) in bands of rows.
 * **Box filter**: Mitsuba credits every sample to its lane's own pixel, so film positions
   outside it would bias the image; film mode then falls back to the per-pixel sets for that
   render with a warning (``str()`` shows ``mode='film (per-pixel: box filter)'``), as it
@@ -257,7 +259,7 @@ def make_sampler_class(mi, dr):
             self._render_seed = 0
             self._fs = None                  # the FilmSet (host metadata)
             self.fl_offset = self.fl_q = self.fl_r = self.fl_n = self.fl_boff = None
-            self.fbank = self.fbank_off = None      # banks of sets of the counts in use
+            self.fbank = self.fperm = self.fbank_off = None   # banks of the counts in use
             self.fbank_mask = self._opaque(0)
             self._fbank_key = None
 
@@ -436,21 +438,36 @@ def make_sampler_class(mi, dr):
             self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
 
         def _film_banks(self, lo: int, hi: int) -> None:
-            """Banks of sets of every size lo..hi (the pixel counts of a film set), flat,
-            with the offset of each size's bank; cached while the range holds."""
+            """Banks of ``film_sets(sets)`` sets of every size lo..hi (the pixel counts of a
+            film set), flat, with the offset of each size's bank. The range is at least
+            ``film_count_range(spw)``, which holds the counts of nearly every film set, so
+            that renders of one configuration keep one bank (built at the first render); a
+            film set past it adds only the sizes it lacks. Shared by the process's samplers
+            of the configuration."""
             if self._fbank_key is not None and self._fbank_key[0] <= lo and \
                     hi <= self._fbank_key[1] and self._fbank_key[2:] == self._bank_key:
                 return
-            lo, hi = max(1, lo - 2), min(MAX_SAMPLE_COUNT, hi + 2)    # margin for next sets
-            sets = power_of_two_sets(self.requested_sets, hi, _MAX_BANK_POINTS)
-            parts, offs, at = [], np.zeros(hi + 1, np.uint32), 0
+            a, b = film_count_range(self.spw)
+            lo, hi = max(1, min(lo, a)), min(MAX_SAMPLE_COUNT, max(hi, b))
+            sets = film_sets(self.requested_sets, hi)
+            cfg = (mi.variant(), sets) + self._bank_key
+            if _FILM_BANKS.get("cfg") != cfg:
+                _FILM_BANKS.clear()                   # one configuration at a time
+                _FILM_BANKS.update(cfg=cfg, sizes={}, flat={})
+            sizes = _FILM_BANKS["sizes"]
             for n in range(lo, hi + 1):
-                arr = point_bank(self.table, n, sets, self.base_seed, self.projections)
-                parts.append(arr.reshape(-1))
-                offs[n] = at
-                at += arr.shape[0] * arr.shape[1]
-            self.fbank = mi.Float(np.concatenate(parts))
-            self.fbank_off = mi.UInt32(offs)             # indexed by the count: no literal
+                if n not in sizes:
+                    sizes[n] = film_bank(point_bank(self.table, n, sets, self.base_seed,
+                                                    self.projections), self.base_seed)
+            if (lo, hi) not in _FILM_BANKS["flat"]:
+                offs = np.zeros(hi + 1, np.uint32)              # in points (x, y pairs)
+                offs[lo:] = np.cumsum([0] + [sets * n for n in range(lo, hi)])
+                span = range(lo, hi + 1)
+                _FILM_BANKS["flat"] = {(lo, hi): (
+                    mi.Float(np.concatenate([sizes[n][0] for n in span])),
+                    mi.UInt32(np.concatenate([sizes[n][1] for n in span])),
+                    mi.UInt32(offs))}
+            self.fbank, self.fperm, self.fbank_off = _FILM_BANKS["flat"][(lo, hi)]
             self.fbank_mask = self._opaque(sets - 1)
             self._fbank_key = (lo, hi) + self._bank_key
 
@@ -546,14 +563,14 @@ def make_sampler_class(mi, dr):
             film_dim = self._calls == 0
             self._calls += 1
             h0, h1, r, n, q, d = self._film_lane()
-            j = permute_kensler_n(mi, dr, r, n, h1, active)
             g0, g1 = mi.sample_tea_32(h1, h0)
-            set_id = h0 & self.fbank_mask
-            b = dr.gather(mi.Point2f, self.fbank, self.fl_boff + set_id * n + j, active)
+            at = self.fl_boff + (h0 & self.fbank_mask) * n + r     # the set's point r
+            b = dr.gather(mi.Point2f, self.fbank, at, active)
             x = b.x + mi.Float(g0 >> 8) * to_unit
             y = b.y + mi.Float(g1 >> 8) * to_unit
             point = mi.Point2f(dr.select(x >= 1, x - 1, x), dr.select(y >= 1, y - 1, y))
             if self.slots:
+                j = dr.gather(mi.UInt32, self.fperm, at, active)
                 point = self._slot_code(point, j, q, d, self.epoch, n)
             if film_dim:
                 point = dr.select(d == 0, self.fl_offset, point)
@@ -562,7 +579,8 @@ def make_sampler_class(mi, dr):
         def _film_next_1d(self, active):
             self._calls += 1
             h0, h1, r, n = self._film_lane()[:4]
-            j = permute_kensler_n(mi, dr, r, n, h1, active)
+            j = dr.gather(mi.UInt32, self.fperm, self.fl_boff + (h0 & self.fbank_mask) * n + r,
+                          active)                                   # stratum of rank r
             jitter = mi.sample_tea_float32(h0, r + 0x51ED27)
             return dr.minimum((mi.Float(j) + jitter) / mi.Float(n), _BELOW_ONE)
 
@@ -601,7 +619,7 @@ def make_sampler_class(mi, dr):
                 c.layout = self.layout
                 for name in ("film_active", "film_note", "_calls", "_pass", "_render_seed",
                              "_fs", "fl_offset", "fl_q", "fl_r", "fl_n", "fl_boff",
-                             "fbank", "fbank_off", "fbank_mask", "_fbank_key"):
+                             "fbank", "fperm", "fbank_off", "fbank_mask", "_fbank_key"):
                     setattr(c, name, getattr(self, name))
             return c
 
@@ -625,6 +643,38 @@ def make_sampler_class(mi, dr):
 
 
 _BELOW_ONE = float(np.float32(1.0) - np.float32(2.0 ** -24))
+#: Film-mode banks of the process, of one configuration (variant, sets, bank key): "cfg",
+#: "sizes" (size -> flat (sets * size * 2) bank) and "flat" ((lo, hi) -> the JIT arrays).
+_FILM_BANKS: dict = {}
+
+
+def film_bank(bank: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A film-mode bank of (sets, n, 2) sets: the points of every set in a random order,
+    flat float32, and for every set a random permutation of 0 .. n - 1, flat uint32. A
+    pixel's lane of rank r reads point r of its set (2D) or stratum r of its permutation
+    (1D): the random orders stand in for a per-lane permutation."""
+    sets, n = bank.shape[:2]
+    rng = np.random.default_rng([int(seed), n, 0xF11B])
+    order = np.argsort(rng.random((sets, n)), axis=1)
+    perm = np.argsort(rng.random((sets, n)), axis=1).astype(np.uint32)
+    points = np.take_along_axis(bank, order[..., None], axis=1)
+    return np.ascontiguousarray(points.reshape(-1)), perm.reshape(-1)
+
+
+def film_count_range(spw: int) -> tuple[int, int]:
+    """Pixel counts a film set of ``spw`` points per pixel nearly always stays within: its
+    counts spread like spw^0.3 (standard deviation 0.45, 0.73, 1.15, 1.7, 2.5 at 1, 4, 16,
+    64, 256), and this range is about four of those either side."""
+    d = int(np.ceil(1.8 * spw ** 0.3))
+    return max(1, spw - d), spw + d
+
+
+def film_sets(requested: int, largest: int) -> int:
+    """Sets per size in film mode's per-pixel banks: a quarter of ``sets``, at least 16 (or
+    ``sets``, if fewer): every pixel's set is shifted at random, and a film set needs
+    banks of some 5-25 sizes, each built once per configuration and cached."""
+    return power_of_two_sets(min(requested, max(16, requested // 4)), largest,
+                             _MAX_BANK_POINTS)
 
 
 def _aligned(a: np.ndarray) -> np.ndarray:
@@ -637,41 +687,6 @@ def _aligned(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def permute_kensler_n(mi, dr, i, n, p, active=True):
-    """``mi.permute_kensler(i, n, p)`` with a per-lane length ``n`` (a UInt32 array): the
-    same hash (Kensler 2013, as Mitsuba's ``random.h``) and cycle walking, as a symbolic
-    loop. Lanes with n = 0 (the idle lanes of a partial SIMD packet gather zeros) divide
-    by 1 instead of trapping."""
-    n = dr.maximum(n, 1)
-    w = n - 1
-    for sh in (1, 2, 4, 8, 16):
-        w |= w >> sh
-
-    def rounds(i):
-        i ^= p
-        i *= 0xE170893D
-        i ^= p >> 16
-        i ^= (i & w) >> 4
-        i ^= p >> 8
-        i *= 0x0929EB3F
-        i ^= p >> 23
-        i ^= (i & w) >> 1
-        i *= 1 | p >> 27
-        i *= 0x6935FA69
-        i ^= (i & w) >> 11
-        i *= 0x74DCB303
-        i ^= (i & w) >> 2
-        i *= 0x9E501CC3
-        i ^= (i & w) >> 2
-        i *= 0xC860A3DF
-        i &= w
-        i ^= i >> 5
-        return i
-
-    i = rounds(dr.select(i < n, mi.UInt32(i), 0))      # cycle walking starts below n
-    i, = dr.while_loop((i,), lambda i: active & (i >= n), lambda i: (rounds(i),),
-                       labels=("i",), label="permute_kensler_n")
-    return (i + p) % n
 #: Why film mode falls back to the per-pixel sets for a render (module docs, Film mode).
 FALLBACK = {
     "box filter": "the film's box filter credits every sample to its lane's own pixel, so "

@@ -106,6 +106,11 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
     lo = max(0, min(int(np.ceil(c - 1)) - 1, COLUMNS - 2))
     sub = lut.column_table(rules, lo, lo + 2)                              # (K, 2, 36)
     sub_flat = sub.reshape(-1, COLUMNS) if sub is not None else None
+    # many parents per table row: scale the small table once instead of every gathered
+    # row (the same product per element, so the same bits)
+    scaled = sub_flat is not None and p_count > 2 * len(sub_flat)
+    if scaled:
+        sub_flat = sub_flat * a
     rows2 = rows * 2 - lo
     full: list = []
     full_lock = threading.Lock()
@@ -116,6 +121,8 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
         out = zbuf[:len(col)]
         if sub_flat is not None and (len(col) == 0 or (col.min() >= lo and col.max() <= lo + 1)):
             zz = np.take(sub_flat, rows2[r] + col, axis=0, out=out, mode="clip")
+            if not scaled:
+                zz *= a
         else:
             with full_lock:                                  # blocks may run on threads
                 if not full:
@@ -125,7 +132,7 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
                          out=out, mode="clip")
             if not folded:
                 zz += rules.child_position[d.types[r], :COLUMNS]
-        zz *= a
+            zz *= a
         zz += base[r]
         return zz
 

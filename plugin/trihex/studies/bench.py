@@ -148,16 +148,26 @@ def print_render_rows(rows: list[dict]) -> None:
 #: EXR; run as ``python -c PROCESS_SCRIPT SCENE SAMPLER SPP RES OUT.exr``. trihex and
 #: multijitter run the same script (both register the trihex plugins).
 PROCESS_SCRIPT = r"""
+import os
 import sys
 import mitsuba as mi
 mi.set_variant("llvm_ad_rgb")
 import trihex
 trihex.register()
-scene_xml, sampler, spp, res, out = sys.argv[1:6]
-scene = mi.load_file(scene_xml, sampler=sampler, spp=int(spp), res=int(res))
+scene_xml, sampler, spp, res, rfilter, out = sys.argv[1:7]
+text = open(scene_xml).read()
+if sampler == "trihex-film":
+    sampler = "trihex"
+    text = text.replace('<sampler type="$sampler">',
+                        '<sampler type="$sampler"><string name="mode" value="film"/>')
+mi.file_resolver().prepend(os.path.dirname(scene_xml))
+scene = mi.load_string(text, sampler=sampler, spp=spp, res=res, filter=rfilter)
 img = mi.render(scene, spp=int(spp))
 mi.util.write_bitmap(out, img)
 """
+#: The sampler whose whole-process cost ``render_process`` measures, per filter: film mode
+#: only under a filter other than the box (with a box it falls back to per-pixel sets).
+PROCESS_SAMPLER = {"box": "trihex", "gaussian": "trihex-film"}
 
 
 def _run_process(args: list[str], env: dict) -> tuple[float, float]:
@@ -176,10 +186,12 @@ def _run_process(args: list[str], env: dict) -> tuple[float, float]:
 
 
 def render_process(scene: str = "path_box", res: int = 256, spps=(16, 64, 256), pairs: int = 5,
-                   baseline: str = "multijitter") -> list[dict]:
+                   baseline: str = "multijitter", rfilter: str = "box") -> list[dict]:
     """trihex / baseline whole-process render (PROCESS_SCRIPT): median wall-time ratio and
     peak-memory ratio over ``pairs`` interleaved pairs, per spp, with the trihex cache fresh
-    (an empty cache directory before every trihex run) and warm (filled by a first run)."""
+    (an empty cache directory before every trihex run) and warm (filled by a first run).
+    ``rfilter`` 'gaussian' times film mode (``PROCESS_SAMPLER``), both under that filter."""
+    sampler = PROCESS_SAMPLER[rfilter]
     import os
     import shutil
     import tempfile
@@ -190,24 +202,25 @@ def render_process(scene: str = "path_box", res: int = 256, spps=(16, 64, 256), 
         out = os.path.join(tmp, "out.exr")
         base_env = dict(os.environ)
         for spp in spps:
-            args = [xml, "{}", str(spp), str(res), out]
+            args = [xml, "{}", str(spp), str(res), rfilter, out]
             for mode in ("fresh", "warm"):
                 cache = os.path.join(tmp, f"cache-{mode}-{spp}")
                 env = dict(base_env, TRIHEX_CACHE_DIR=cache)
                 if mode == "warm":
-                    _run_process(_with(args, "trihex"), env)          # fills the cache
+                    _run_process(_with(args, sampler), env)           # fills the cache
                 _run_process(_with(args, baseline), env)               # warm-up (page cache)
                 walls, mems = [], []
                 for _ in range(pairs):
                     if mode == "fresh":
                         shutil.rmtree(cache, ignore_errors=True)
-                    a = _run_process(_with(args, "trihex"), env)
+                    a = _run_process(_with(args, sampler), env)
                     b = _run_process(_with(args, baseline), env)
                     walls.append(a[0] / b[0])
                     mems.append((a[1], b[1]))
                 mem_a = float(np.median([m[0] for m in mems]))
                 mem_b = float(np.median([m[1] for m in mems]))
                 rows.append({"scene": scene, "res": res, "spp": spp, "cache": mode,
+                             "sampler": sampler, "filter": rfilter,
                              "pairs": pairs, "time_ratio": float(np.median(walls)),
                              "time_ratio_max": float(np.max(walls)),
                              "peak_mib": mem_a, "baseline_peak_mib": mem_b,
@@ -220,11 +233,12 @@ def _with(args: list[str], sampler: str) -> list[str]:
 
 
 def print_process_rows(rows: list[dict], baseline: str = "multijitter") -> None:
-    print(f"{'whole-process render (fresh python)':<38} {'cache':>6} {'time x ' + baseline:>18} "
+    print(f"{'whole-process render (fresh python)':<52} {'cache':>6} {'time x ' + baseline:>18} "
           f"{'max':>6} {'peak MiB':>9} {'base MiB':>9} {'mem x':>6}")
     for r in rows:
-        label = f"{r['scene']} {r['res']}^2 {r['spp']} spp ({r['pairs']} pairs)"
-        print(f"{label:<38} {r['cache']:>6} {r['time_ratio']:>18.3f} {r['time_ratio_max']:>6.2f} "
+        label = (f"{r['sampler']}, {r['scene']} {r['res']}^2 {r['spp']} spp, {r['filter']} "
+                 f"({r['pairs']} pairs)")
+        print(f"{label:<52} {r['cache']:>6} {r['time_ratio']:>18.3f} {r['time_ratio_max']:>6.2f} "
               f"{r['peak_mib']:>9.0f} {r['baseline_peak_mib']:>9.0f} {r['memory_ratio']:>6.2f}")
 
 
