@@ -23,9 +23,9 @@ enough, offsets read in the column of its kept count), with three changes:
   edge) the next items are taken greedily; the last resorts (tiny films) are the runtime's:
   another s0, or a denser placement.
 * **Compact, in bands.** Parents are kept in about 20 bytes each (anchor, LUT row, key);
-  their children are built band of rows by band (about ``BAND_POINTS`` points at a time,
-  on a few threads), sorted by pixel as one 32-bit word a point (pixel in the band, then
-  the position: a pixel's points come ordered by position), and leave as 2 bytes a point: the
+  their children are built band of rows by band (at most ``BAND_POINTS`` points at a time,
+  on a few threads), as one 32-bit word a point (pixel in the band, then the position),
+  sorted by value (a pixel's points come ordered by position), and leave as 2 bytes a point: the
   position inside its pixel in 1/256 (the sampler adds a uniform jitter inside the 1/256
   cell, so the quantization moves no density); ``start`` (the first point of every pixel)
   and ``hint`` (the pixel of every lane pixel's first lane) locate them. The LUT is read
@@ -55,8 +55,10 @@ from trihex.runtime.uniform import UNIFORM_C, _NEED, _levels
 
 #: Subdivision levels added above the runtime's root (see film_set).
 ROOT_LEVELS = 1
-#: Points per band of rows in the final assembly (bounds its transient memory).
-BAND_POINTS = 1 << 20
+#: Points per band of rows in the final assembly (its sort words: 4 bytes a point).
+BAND_POINTS = 1 << 22
+#: Interior parents turned into words at once within a band (bounds the float transients).
+_CHUNK_PARENTS = 1 << 14
 #: Threads assembling bands (numpy releases the GIL in the per-point work).
 _THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Grandparents subdivided at once in the last descent step (bounds the transient memory).
@@ -391,55 +393,67 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     by_s = par.i_base.imag[keep].astype(np.float32)[:, None]
     del keep
     par.i_base = par.i_row = par.i_frac = par.i_u = None     # sorted copies from here on
-    b_rows = np.clip(np.floor(bpts.imag), 0, h - 1).astype(np.int32)
+    # boundary points in float32 and by the row their fixed point gives (as ``words``)
+    b_y = bpts.imag.astype(np.float32)
+    b_x = bpts.real.astype(np.float32)
+    del bpts
+    b_rows = np.minimum((b_y * np.float32(256)).astype(np.int32), 256 * h - 1) >> 8
     border = np.argsort(b_rows, kind="stable")
-    bpts, b_rows = bpts[border], b_rows[border]
+    b_y, b_x, b_rows = b_y[border], b_x[border], b_rows[border]
     reach_rows = int(np.ceil(reach_px)) + 1
-    # bands of at most 2^16 pixels (32-bit sort words) and about BAND_POINTS points
-    band = max(1, min(h, (1 << 16) // w, BAND_POINTS // (w * spw)))
-    counts = np.zeros(w * h, np.int64)
+    # bands of at most 2^16 pixels (32-bit sort words) and about BAND_POINTS points, and
+    # two a thread when that leaves them four margins tall (the rows scanned twice)
+    band = max(1, min(h, (1 << 16) // w, BAND_POINTS // (w * spw),
+                      max(4 * reach_rows, -(-h // (2 * _THREADS)))))
+    counts = np.zeros(w * h, np.uint32)
     frac_all = None if sink is not None else np.empty((n, 2), np.uint8)
     ymax, xmax = np.int32(256 * h - 1), np.int32(256 * w - 1)
 
-    def one_band(y0: int) -> np.ndarray:
-        """(m, 2) uint8 in-pixel positions of the points of rows y0 .. y0 + band - 1,
-        sorted by pixel; fills their pixels' counts. Positions go to fixed point (1/256
-        pixel: pixel = value >> 8, position in it = value & 255)."""
-        y1 = min(h, y0 + band)
-        lo, hi = np.searchsorted(arow, np.array([y0 - reach_rows, y1 + reach_rows], np.int32))
-        r, kk = rows_s[lo:hi], kk_s[lo:hi]
-        y = tab_y[r, kk]                                      # (m, 36) float32
-        y += by_s[lo:hi]
-        x = tab_x[r, kk]
-        x += bx_s[lo:hi]
-        blo, bhi = np.searchsorted(b_rows, np.array([y0, y1], np.int32))
-        y = np.concatenate([y.ravel(), bpts.imag[blo:bhi].astype(np.float32)])
-        x = np.concatenate([x.ravel(), bpts.real[blo:bhi].astype(np.float32)])
-        # every point lies on the film (interior parents' children by their margin,
-        # boundary points by test): values past its edges are float32 rounding, and the
-        # truncation to fixed point and the clamps put them on the edge pixels
+    def words(y: np.ndarray, x: np.ndarray, y0: int, y1: int, dtype) -> np.ndarray:
+        """The points of (y, x) (float32, pixel units) in rows y0 .. y1 - 1, one word each:
+        pixel in the band (high bits), then the position in it in fixed point (y byte, x
+        byte; 1/256 pixel). Every point lies on the film (interior parents' children by
+        their margin, boundary points by test): values past its edges are float32
+        rounding, and the truncation and the clamps put them on the edge pixels."""
         y *= 256
         x *= 256
         fy = y.astype(np.int32)
         fx = x.astype(np.int32)
-        del x, y
         np.minimum(fy, ymax, out=fy)
         np.clip(fx, 0, xmax, out=fx)
-        mine = ((fy >> 8) - y0).view(np.uint32) < np.uint32(y1 - y0)   # rows y0 .. y1 - 1
+        mine = ((fy >> 8) - y0).view(np.uint32) < np.uint32(y1 - y0)
         fy, fx = fy[mine], fx[mine]
-        # one word a point: pixel in the band (high bits), y byte, x byte; sorted by value
-        # (SIMD sort), so the points of a pixel stay together, ordered by position
-        npix = (y1 - y0) * w
-        wide = npix > 1 << 16
-        word = (((fy >> 8) - y0) * w + (fx >> 8)).astype(np.uint64 if wide else np.uint32)
+        word = (((fy >> 8) - y0) * w + (fx >> 8)).astype(dtype)
         word <<= 16
         fx &= 0xFF
         fy &= 0xFF
         fx |= fy << 8
-        word |= fx.astype(word.dtype)
-        del fx, fy
+        word |= fx.astype(dtype)
+        return word
+
+    def one_band(y0: int) -> np.ndarray:
+        """(m, 2) uint8 in-pixel positions of the points of rows y0 .. y0 + band - 1,
+        sorted by pixel (the words sorted by value, in one SIMD sort: a pixel's points stay
+        together, ordered by position); fills their pixels' counts. The interior parents
+        near the band go through ``words`` in chunks, so only 4 bytes a point stay."""
+        y1 = min(h, y0 + band)
+        npix = (y1 - y0) * w
+        dtype = np.uint64 if npix > 1 << 16 else np.uint32
+        lo, hi = np.searchsorted(arow, np.array([y0 - reach_rows, y1 + reach_rows], np.int32))
+        blo, bhi = np.searchsorted(b_rows, np.array([y0, y1], np.int32))
+        parts = [words(b_y[blo:bhi].copy(), b_x[blo:bhi].copy(), y0, y1, dtype)]
+        for c in range(lo, hi, _CHUNK_PARENTS):
+            sl = slice(c, min(c + _CHUNK_PARENTS, hi))
+            r, kk = rows_s[sl], kk_s[sl]
+            y = tab_y[r, kk]                                  # (m, 36) float32
+            y += by_s[sl]
+            x = tab_x[r, kk]
+            x += bx_s[sl]
+            parts.append(words(y.ravel(), x.ravel(), y0, y1, dtype))
+        word = np.concatenate(parts)
+        del parts
         word.sort()
-        first = np.searchsorted(word, np.arange(npix, dtype=word.dtype) << 16)
+        first = np.searchsorted(word, np.arange(npix, dtype=dtype) << 16)
         counts[y0 * w:y1 * w] = np.diff(np.append(first, len(word)))
         return word.astype("<u2").view(np.uint8).reshape(-1, 2)
 
@@ -459,9 +473,10 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
             lanes += len(frac)
     if lanes != n:
         raise AssertionError(f"film set: {lanes} points in the bands, expected {n}")
-    start = np.zeros(w * h + 1, np.int64)
+    start = np.zeros(w * h + 1, np.uint32)                 # n < 2^32
     np.cumsum(counts, out=start[1:])
-    first = np.arange(w * h, dtype=np.int64) * spw
-    hint = np.searchsorted(start[1:], first, side="right")
-    return FilmSet(width=w, height=h, spw=spw, count=n, start=start.astype(np.uint32),
-                   hint=hint.astype(np.uint32), frac=frac_all)
+    del counts
+    hint = np.searchsorted(start[1:], np.arange(w * h, dtype=np.uint32) * np.uint32(spw),
+                           side="right").astype(np.uint32)
+    return FilmSet(width=w, height=h, spw=spw, count=n, start=start, hint=hint,
+                   frac=frac_all)

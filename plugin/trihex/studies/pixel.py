@@ -18,10 +18,11 @@ row per render (scene, sampler, spp, seed, mse, seconds, filter, res, ref_spp). 
 are spaced by 2^24 so that the built-in samplers' per-pixel hashes (TEA(key, spp * pixel +
 seed)) never repeat across seeds. Samplers are Mitsuba's, ``trihex[:TABLE]`` and
 ``trihex-film[:TABLE]`` (the trihex sampler in film mode; not rendered under a box filter,
-where it would fall back to trihex's per-pixel sets); ``--filter box,gaussian`` studies every
-scene under both filters (labels SCENE_box, SCENE_gaussian). Charts: MSE vs spp, MSE vs wall time, and the radially
-averaged power spectrum of the error image (trihex vs independent) at one spp; a verdict per
-scene names the sampler that reaches a given MSE in the least render time.
+where it would fall back to trihex's per-pixel sets); ``--filter box,gaussian`` studies
+every scene under both filters (labels SCENE_box, SCENE_gaussian). Charts: MSE vs spp, MSE
+vs wall time, and the radially averaged power spectrum of the error image (trihex, film
+mode, multijitter and independent) at one spp; a verdict per scene names the sampler that
+reaches a given MSE in the least render time.
 """
 from __future__ import annotations
 
@@ -655,8 +656,11 @@ def charts(out: Path, rows: list[dict], spectra: dict, scenes,
             ax.grid(True, which="both", alpha=0.3)
             ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax_s.grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
-    axes[2, 0].legend(fontsize=8)
-    fig.tight_layout()
+    handles = [matplotlib.lines.Line2D([], [], color=color[lab], marker="o", ms=3,
+                                       lw=2 if lab.startswith("trihex") else 1, label=lab)
+               for lab in labels]
+    fig.legend(handles=handles, loc="upper center", ncol=len(labels), fontsize=9,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     save_figure(fig, out / "pixel_study.png")
     plt.close(fig)
