@@ -86,6 +86,9 @@ CASES = [
     (["bench", "--density", "{d}/none.npy"], "not found"),
     (["bench", "--csv", "{d}/adir"], "is a directory"),
     (["bench", "--tables", "blue-type,nosuch"], NAMES),
+    (["bench", "--process-size", "1920"], "expected WxH"),
+    (["bench", "--process-size", "0x10"], "expected WxH"),
+    (["bench", "--process-film", "64,x"], "--process-film"),
     # studies
     (["study", "uniform", "-n", OVER, "--out", "{o}/u"], "exceeds the limit"),
     (["study", "uniform", "--out", "{d}/file.txt"], "exists and is not a directory"),

@@ -57,6 +57,26 @@ def test02_non_square_and_stationary(lut):
     assert np.array_equal(a.frac, film_set(w, h, spw, [7, 0], lut).frac)
 
 
+def test02b_counts_within_the_prebuilt_range_and_film_banks(lut):
+    """Film sets' pixel counts stay within ``film_count_range`` (the per-pixel banks built
+    before the first render); a film bank keeps every set's points (reordered) and pairs
+    it with permutations of 0 .. n - 1."""
+    from trihex.plugins.sampler import film_bank, film_count_range
+    for spw in (1, 4, 16, 64):
+        lo, hi = film_count_range(spw)
+        for s in range(3):
+            c = film_set(48, 40, spw, [3, s], lut).counts()
+            assert c.max() <= hi and (c[c > 0].min() >= lo or spw == 1)
+    bank = np.random.default_rng(0).random((8, 5, 2)).astype(np.float32)
+    pts, perm = film_bank(bank, 7)
+    pts, perm = pts.reshape(8, 5, 2), perm.reshape(8, 5)
+    assert all(sorted(map(tuple, a)) == sorted(map(tuple, b)) for a, b in zip(pts, bank))
+    assert not np.array_equal(pts, bank)
+    assert np.array_equal(np.sort(perm, axis=1), np.tile(np.arange(5), (8, 1)))
+    again = film_bank(bank, 7)
+    assert np.array_equal(again[0], pts.reshape(-1)) and np.array_equal(again[1], perm.ravel())
+
+
 # -- the sampler ----------------------------------------------------------------------------
 
 def _sampler(w, h, spp, **props):

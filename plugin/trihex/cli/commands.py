@@ -4,6 +4,7 @@ Each ``add_*`` function adds one subcommand, with its defaults, to the ``trihex`
 """
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -151,12 +152,29 @@ def add_bench(sub) -> None:
     p.add_argument("--process-film", type=int_list, default=[], metavar="SPP,...",
                    help="also time film mode (trihex-film) against multijitter, both with a "
                    "gaussian filter, whole-process as --process, at these spp (e.g. 64)")
+    p.add_argument("--process-scene", default="path_box", choices=("aa_checker", "direct_area",
+                   "env_diffuse", "path_box"), help="scene of --process/--process-film "
+                   "(default path_box)")
+    p.add_argument("--process-size", type=_size, default=(256, 256), metavar="WxH",
+                   help="film size of --process/--process-film (default 256x256)")
     p.add_argument("--pairs", type=positive_int, default=5,
                    help="interleaved pairs per --process figure (default 5)")
     p.add_argument("--chart", default=None,
                    help="also write a PNG of M points/s against N (uniform, adaptive on "
                    "--density or a smooth callable, numpy) to this path")
     p.set_defaults(func=run_bench)
+
+
+def _size(text: str) -> tuple[int, int]:
+    """--process-size: WxH, both in 1..8192."""
+    w, sep, h = text.lower().partition("x")
+    try:
+        size = (int(w), int(h)) if sep else None
+    except ValueError:
+        size = None
+    if size is None or not all(1 <= v <= 8192 for v in size):
+        raise argparse.ArgumentTypeError(f"expected WxH with 1 <= W, H <= 8192, got '{text}'")
+    return size
 
 
 def _bench_tables(text: str | None) -> list[str]:
@@ -194,11 +212,12 @@ def run_bench(args) -> None:
                   f"{r['uniform'] / r['numpy']:>16.3f}")
         print(f"wrote {chart}")
     if args.process or args.process_film:
-        rows = bench.render_process(spps=tuple(args.process_spp), pairs=args.pairs) \
+        where = dict(scene=args.process_scene, res=args.process_size, pairs=args.pairs)
+        rows = bench.render_process(spps=tuple(args.process_spp), **where) \
             if args.process else []
         if args.process_film:
-            rows += bench.render_process(spps=tuple(args.process_film), pairs=args.pairs,
-                                         rfilter="gaussian")
+            rows += bench.render_process(spps=tuple(args.process_film), rfilter="gaussian",
+                                         **where)
         bench.print_process_rows(rows)
     if args.render:
         bench.print_render_rows(

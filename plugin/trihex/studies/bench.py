@@ -154,14 +154,18 @@ import mitsuba as mi
 mi.set_variant("llvm_ad_rgb")
 import trihex
 trihex.register()
-scene_xml, sampler, spp, res, rfilter, out = sys.argv[1:7]
+scene_xml, sampler, spp, size, rfilter, out = sys.argv[1:7]
+width, _, height = size.partition("x")
 text = open(scene_xml).read()
+text = text.replace('<integer name="width" value="$res"/>', f'<integer name="width" value="{width}"/>')
+text = text.replace('<integer name="height" value="$res"/>',
+                    f'<integer name="height" value="{height}"/>')
 if sampler == "trihex-film":
     sampler = "trihex"
     text = text.replace('<sampler type="$sampler">',
                         '<sampler type="$sampler"><string name="mode" value="film"/>')
 mi.file_resolver().prepend(os.path.dirname(scene_xml))
-scene = mi.load_string(text, sampler=sampler, spp=spp, res=res, filter=rfilter)
+scene = mi.load_string(text, sampler=sampler, spp=spp, filter=rfilter)
 img = mi.render(scene, spp=int(spp))
 mi.util.write_bitmap(out, img)
 """
@@ -185,13 +189,16 @@ def _run_process(args: list[str], env: dict) -> tuple[float, float]:
     return wall, usage.ru_maxrss / 1024
 
 
-def render_process(scene: str = "path_box", res: int = 256, spps=(16, 64, 256), pairs: int = 5,
-                   baseline: str = "multijitter", rfilter: str = "box") -> list[dict]:
+def render_process(scene: str = "path_box", res: int | tuple = 256, spps=(16, 64, 256),
+                   pairs: int = 5, baseline: str = "multijitter", rfilter: str = "box"
+                   ) -> list[dict]:
     """trihex / baseline whole-process render (PROCESS_SCRIPT): median wall-time ratio and
     peak-memory ratio over ``pairs`` interleaved pairs, per spp, with the trihex cache fresh
     (an empty cache directory before every trihex run) and warm (filled by a first run).
-    ``rfilter`` 'gaussian' times film mode (``PROCESS_SAMPLER``), both under that filter."""
+    ``rfilter`` 'gaussian' times film mode (``PROCESS_SAMPLER``), both under that filter;
+    ``res``: N (N x N) or (width, height)."""
     sampler = PROCESS_SAMPLER[rfilter]
+    width, height = (res, res) if isinstance(res, int) else res
     import os
     import shutil
     import tempfile
@@ -202,7 +209,7 @@ def render_process(scene: str = "path_box", res: int = 256, spps=(16, 64, 256), 
         out = os.path.join(tmp, "out.exr")
         base_env = dict(os.environ)
         for spp in spps:
-            args = [xml, "{}", str(spp), str(res), rfilter, out]
+            args = [xml, "{}", str(spp), f"{width}x{height}", rfilter, out]
             for mode in ("fresh", "warm"):
                 cache = os.path.join(tmp, f"cache-{mode}-{spp}")
                 env = dict(base_env, TRIHEX_CACHE_DIR=cache)
@@ -219,7 +226,8 @@ def render_process(scene: str = "path_box", res: int = 256, spps=(16, 64, 256), 
                     mems.append((a[1], b[1]))
                 mem_a = float(np.median([m[0] for m in mems]))
                 mem_b = float(np.median([m[1] for m in mems]))
-                rows.append({"scene": scene, "res": res, "spp": spp, "cache": mode,
+                rows.append({"scene": scene, "res": f"{width}x{height}", "spp": spp,
+                             "cache": mode,
                              "sampler": sampler, "filter": rfilter,
                              "pairs": pairs, "time_ratio": float(np.median(walls)),
                              "time_ratio_max": float(np.max(walls)),
@@ -236,7 +244,7 @@ def print_process_rows(rows: list[dict], baseline: str = "multijitter") -> None:
     print(f"{'whole-process render (fresh python)':<52} {'cache':>6} {'time x ' + baseline:>18} "
           f"{'max':>6} {'peak MiB':>9} {'base MiB':>9} {'mem x':>6}")
     for r in rows:
-        label = (f"{r['sampler']}, {r['scene']} {r['res']}^2 {r['spp']} spp, {r['filter']} "
+        label = (f"{r['sampler']}, {r['scene']} {r['res']} {r['spp']} spp, {r['filter']} "
                  f"({r['pairs']} pairs)")
         print(f"{label:<52} {r['cache']:>6} {r['time_ratio']:>18.3f} {r['time_ratio_max']:>6.2f} "
               f"{r['peak_mib']:>9.0f} {r['baseline_peak_mib']:>9.0f} {r['memory_ratio']:>6.2f}")
