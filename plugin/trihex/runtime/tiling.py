@@ -53,6 +53,11 @@ class RuleSet:
         kids = hx.mul_alpha(anchors)[:, None, :] + off
         return kids.reshape(-1, 2), self.child_type[types, :keep].reshape(-1)
 
+    @cached_property
+    def root_centroid(self) -> np.ndarray:
+        """(T,) complex: the limit centroid of every type placed at ``root_anchor``."""
+        return hx.to_complex(hx.class_representatives()[self.type_class]) + self.centroid
+
     def root_anchor(self, root_type: int) -> np.ndarray:
         """A level-0 anchor cell whose hex-index matches the type's, shape (1, 2)."""
         return hx.class_representatives()[self.type_class[root_type]][None]
@@ -153,13 +158,13 @@ def place(rules: RuleSet, spacing: float, rng: np.random.Generator,
             level += 1
     if rules.root_radius * 37.0 ** (level / 2) * spacing < need:
         raise ValueError("the root tile does not cover the unit square")
-    root = int(rng.choice(rules.root_types))
+    root = int(rules.root_types[rng.integers(0, len(rules.root_types))])   # = rng.choice
     phi = rng.uniform(0.0, 2.0 * np.pi) if rotation is None else rotation
     scale = spacing * np.exp(1j * phi)
     slack = rules.root_radius * 37.0 ** (level / 2) * spacing - need
     rad, ang = slack * np.sqrt(rng.random()), rng.uniform(0.0, 2.0 * np.pi)
     centre = complex(0.5, 0.5) + rad * np.exp(1j * ang)
-    root_c = rules.centroids(rules.root_anchor(root), np.array([root]))[0] * hx.ALPHA_C ** level
+    root_c = rules.root_centroid[root] * hx.ALPHA_C ** level
     return Placement(level=level, scale=scale, shift=centre - scale * root_c, root_type=root)
 
 
