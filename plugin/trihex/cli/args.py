@@ -72,6 +72,16 @@ def int_list(text: str) -> list[int]:
     return values
 
 
+def resolution(text: str) -> tuple[int, int | None]:
+    """argparse type: 'N' (width N, height None) or 'WxH' (positive integers)."""
+    w, sep, h = text.lower().partition("x")
+    try:
+        return positive_int(w), positive_int(h) if sep else None
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected N or WxH (positive integers), got "
+                                         f"'{text}'") from None
+
+
 def names(text: str, valid, what: str, open_prefix: str | tuple = ()) -> list[str]:
     """Comma-separated names, each in ``valid`` (or starting with an ``open_prefix``)."""
     items = [t.strip() for t in text.split(",") if t.strip()]

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from trihex.cli.args import float_in, int_list, load_points, point_count, positive_int
+from trihex.cli.args import (float_in, int_list, load_points, point_count, positive_int,
+                              resolution)
 from trihex.errors import TrihexError
 from trihex.fileio import check_output, output_dir, save_csv, save_npy
 from trihex.runtime.tiling import TILINGS, load_tiling
@@ -167,14 +168,13 @@ def add_bench(sub) -> None:
 
 def _size(text: str) -> tuple[int, int]:
     """--process-size: WxH, both in 1..8192."""
-    w, sep, h = text.lower().partition("x")
     try:
-        size = (int(w), int(h)) if sep else None
-    except ValueError:
-        size = None
-    if size is None or not all(1 <= v <= 8192 for v in size):
+        w, h = resolution(text)
+    except argparse.ArgumentTypeError:
+        h = None
+    if h is None or max(w, h) > 8192:
         raise argparse.ArgumentTypeError(f"expected WxH with 1 <= W, H <= 8192, got '{text}'")
-    return size
+    return w, h
 
 
 def _bench_tables(text: str | None) -> list[str]:

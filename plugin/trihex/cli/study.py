@@ -5,7 +5,8 @@ import argparse
 
 import numpy as np
 
-from trihex.cli.args import int_list, names, non_negative_int, point_count, positive_int
+from trihex.cli.args import (int_list, names, non_negative_int, point_count, positive_int,
+                              resolution)
 from trihex.errors import TrihexError
 from trihex.fileio import output_dir
 
@@ -124,17 +125,6 @@ def _render_options(q, seeds: int, res: int | None) -> None:
                    help="trihex renders of the bias check (default 16; 0 = off)")
 
 
-def _resolution(text: str) -> tuple[int, int | None]:
-    """argparse type: 'N' (width N; a project scene N x N, a file keeps its aspect) or 'WxH'."""
-    w, sep, h = text.lower().partition("x")
-    try:
-        size = (positive_int(w), positive_int(h) if sep else None)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(f"expected N or WxH (positive integers), got "
-                                         f"'{text}'") from None
-    return size
-
-
 def _crop(text: str) -> tuple[int, int, int, int]:
     """argparse type: 'X,Y,W,H', the film's crop window in pixels."""
     parts = text.split(",")
@@ -200,7 +190,7 @@ def _add_pixel(studies):
                    "another offset table, e.g. trihex:step; trihex-film[:TABLE] is trihex in "
                    "film mode (one set over the film; not rendered under a box filter)")
     _render_options(q, seeds=4, res=None)
-    q.add_argument("--res", type=_resolution, default=None, metavar="N|WxH",
+    q.add_argument("--res", type=resolution, default=None, metavar="N|WxH",
                    help="film size: N (project scenes N x N; a --scene file width N at its "
                    "own aspect) or WxH (default: 128 for project scenes, a file's own size)")
     q.add_argument("--crop", type=_crop, default=None, metavar="X,Y,W,H",

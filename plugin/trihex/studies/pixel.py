@@ -203,7 +203,12 @@ def in_study(spec, sampler: str, spp: int, accepts: dict) -> bool:
     """Whether a cell is rendered: the sampler makes exactly ``spp``, and film mode only
     under a filter other than the box (with a box Mitsuba credits each sample to its lane's
     pixel, and the sampler falls back to its per-pixel sets: the cell would repeat trihex)."""
-    return accepts[(sampler, spp)] and not (rd.film_mode(sampler) and spec.filter == "box")
+    return accepts[(sampler, spp)] and not film_under_box(spec, sampler)
+
+
+def film_under_box(spec, sampler: str) -> bool:
+    """Film mode on a scene with a box filter (where it falls back to per-pixel sets)."""
+    return rd.film_mode(sampler) and spec.filter == "box"
 
 
 def _reference_plan(specs, samplers, spps, accepts, ref_spp, be, variant, refdir, progress,
@@ -359,7 +364,7 @@ def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
     ``bias_check``) for trihex (keyed by scene) and film mode (keyed 'SCENE|trihex-film',
     where the filter lets it run), cached in pixel_bias.json."""
     jobs = [(spec, s) for s in ("trihex", rd.FILM_SAMPLER) if s in samplers
-            for spec in specs if in_study(spec, s, spp, {(s, spp): True})]
+            for spec in specs if not film_under_box(spec, s)]
     if renders <= 1 or not jobs:
         return {}
     path = out / "pixel_bias.json"
