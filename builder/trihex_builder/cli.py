@@ -19,7 +19,7 @@ class _Parser(argparse.ArgumentParser):
 def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     p = _Parser(prog=prog, description="Offline builder of the trihex tables. Deterministic for a "
                 "seed (same seed, same bytes).")
-    sub = p.add_subparsers(dest="what", metavar="{tiling,lut,states,repair}",
+    sub = p.add_subparsers(dest="what", metavar="{tiling,lut,states,repair,banks}",
                            parser_class=_Parser, required=True)
     t = sub.add_parser("tiling", help="the tiling table (modifiers, hextiles, rules, ranks)",
                        description="Build the tiling table: triple-edge modifiers, bi-periodic "
@@ -99,6 +99,20 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     rep.add_argument("--batch", type=int, default=60, help="sets per round (default 60)")
     rep.add_argument("--seed", type=int, default=0, help="seed of the sampled sets (default 0)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
+    bnk = sub.add_parser("banks", help="the sampler's default banks, shipped with a table",
+                         description="Build the point banks of the trihex sampler's default "
+                         "configurations (sets 256, seed 0, stratified projections; every "
+                         "power-of-two spp up to --max-spp, and film mode's per-pixel banks up "
+                         "to --film-max-spw) for a table, so that a first render reads them "
+                         "instead of building them (~1 min on 2 cores, 2 MB). Rebuild them "
+                         "whenever the table changes: a stale file is ignored.")
+    bnk.add_argument("--table", default="blue", help="table name or path (default blue)")
+    bnk.add_argument("--out", default=None, help="default tables/banks/TABLE.npz")
+    bnk.add_argument("--max-spp", type=int, default=1024,
+                     help="largest pixel-mode spp shipped (default 1024)")
+    bnk.add_argument("--film-max-spw", type=int, default=128,
+                     help="largest film-mode samples per pixel shipped (default 128)")
+    bnk.add_argument("--quiet", action="store_true", help="no progress bar")
     for q in (lut, stt):
         q.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
     for q in (t, lut, stt):
@@ -123,10 +137,15 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
 def _check_numbers(args) -> None:
     ints = {k: v for k, v in vars(args).items()
             if k in ("solutions", "rank_roots", "rank_level", "patches", "iterations", "min_core",
-                     "workers", "top", "rows", "n", "batch") and v is not None}
+                     "workers", "top", "rows", "n", "batch", "max_spp", "film_max_spw")
+            and v is not None}
     for k, v in ints.items():
         if v < 1:
             raise TrihexError(f"--{k.replace('_', '-')} must be >= 1")
+    if getattr(args, "max_spp", 0) > 1 << 14 or getattr(args, "film_max_spw", 0) > 1 << 10:
+        raise TrihexError("--max-spp is at most 16384 and --film-max-spw at most 1024 (larger "
+                          "banks are built at render time in about as long as they would "
+                          "take here)")
     if getattr(args, "smooth", 0.0) < 0:
         raise TrihexError("--smooth must be >= 0")
 
@@ -148,6 +167,10 @@ def _build(args) -> tuple[dict, Path]:
     if args.what == "repair" and args.out is None:
         from trihex.resources import resolve_table
         args.out = str(resolve_table(args.table))
+    if args.what == "banks" and args.out is None:
+        from trihex.resources import resolve_table, tables_dir
+        from trihex.runtime.bank import SHIPPED_DIR
+        args.out = str(tables_dir() / SHIPPED_DIR / f"{resolve_table(args.table).stem}.npz")
     if args.out is None and goal is not None and goal.kind != "blue":
         args.out = f"tables/{goal.name}.npz"
     elif args.out is None:
@@ -170,6 +193,10 @@ def _build(args) -> tuple[dict, Path]:
     elif args.what == "states":
         from trihex_builder.states import build_states
         report = build_states(out, tiling=args.tiling, workers=workers, progress=not args.quiet)
+    elif args.what == "banks":
+        from trihex_builder.banks import build_banks
+        report = build_banks(args.table, out, max_spp=args.max_spp,
+                             film_max_spw=args.film_max_spw, progress=not args.quiet)
     elif args.what == "repair":
         from trihex_builder.repair import repair_lut
         report = repair_lut(args.table, out, n=args.n, batch=args.batch, seed=args.seed,

@@ -106,6 +106,20 @@ def _check_meta(path: Path, meta: dict, kind: str | None) -> None:
                          f"give a {kind} table")
 
 
+def read_meta(path: str | os.PathLike, kind: str | None = None) -> dict:
+    """A table's metadata (meta.json only, no member is read), its format version and kind
+    checked: enough to name a table's content by its checksum (cache keys)."""
+    path = Path(path)
+    _check_path(path)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            meta = json.loads(zf.read("meta.json"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as exc:
+        raise TableError(f"table file {path} is truncated or corrupt ({exc}); {_FIX}") from None
+    _check_meta(path, meta, kind)
+    return meta
+
+
 def load_table_mapped(path: str | os.PathLike, kind: str | None = None
                       ) -> tuple[dict[str, np.ndarray], dict, bool]:
     """:func:`load_table` through the cache: (arrays, meta, from_cache).

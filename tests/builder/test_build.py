@@ -131,3 +131,26 @@ def test09_anisotropic_tables_keep_their_orientation(tmp_path):
     assert a.shape == b.shape == (500, 2) and not np.array_equal(a, b)
     with pytest.raises(ValueError, match="uniform sampling only"):
         sample(500, seed=1, table=out, density=lambda xy: xy[:, 0])
+
+
+def test10_shipped_banks_build(tmp_path):
+    """`trihex build banks` writes the banks of a table's default configurations as exact
+    ranks, deterministically; the runtime reads them for that table only."""
+    from trihex.runtime import bank as bk
+    from trihex.runtime.lut import load_lut
+    from trihex.tablefile import load_table
+    from trihex_builder.banks import build_banks, shipped_configs
+    configs = shipped_configs(max_spp=4, film_max_spw=1)
+    assert configs == [(1, 64), (1, 256), (2, 64), (2, 256), (3, 64), (4, 64), (4, 256),
+                       (5, 64), (6, 64)]
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"b{i}.npz"
+        report = build_banks("blue-type", out, max_spp=4, film_max_spw=1, progress=False)
+        assert report["banks"] == len(configs)
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+    arrays, meta = load_table(tmp_path / "b0.npz", kind="bank")
+    assert meta["table"] == "blue-type" and meta["entries"] == [list(c) for c in configs]
+    assert np.array_equal(bk.from_ranks(arrays[bk.shipped_name(4, 256)]),
+                          bk.build_bank(load_lut("blue-type"), 4, 256, 0, "stratified"))

@@ -118,6 +118,9 @@ CASES = [
     (["build", "repair", "--table", "{d}/nan.npz", "--out", "{o}/r.npz"], "NaN or infinite"),
     (["build", "repair", "--table", "{d}/adir", "--out", "{o}/r.npz"], "is a directory"),
     (["build", "repair", "-n", "0", "--out", "{o}/r.npz"], "--n must be >= 1"),
+    (["build", "banks", "--max-spp", "100000", "--out", "{o}/b.npz"], "--max-spp is at most"),
+    (["build", "banks", "--film-max-spw", "0", "--out", "{o}/b.npz"], "--film-max-spw must be"),
+    (["build", "banks", "--table", "nosuch", "--out", "{o}/b.npz"], NAMES),
 ]
 
 

@@ -79,8 +79,9 @@ import os
 import numpy as np
 
 from trihex.plugins.lightpool import COUNTS, LightPool, light_pool, map_luminance
-from trihex.plugins.registry import (PluginError, check_properties, power_of_two_sets,
-                                     prop_float, prop_int, prop_str)
+from trihex.plugins.registry import (PluginError, check_properties, prop_float, prop_int,
+                                     prop_str)
+from trihex.runtime.bank import power_of_two_sets
 
 PLUGIN = "trihex_envmap"
 FAR = 1.0e5                         # distance of the light points (no scene bounding sphere)

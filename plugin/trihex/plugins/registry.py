@@ -1,7 +1,6 @@
 """Registration and property checks shared by the Mitsuba plugins (sampler, emitter)."""
 from __future__ import annotations
 
-import warnings
 from typing import Callable
 
 from trihex.errors import TrihexError
@@ -11,22 +10,6 @@ _registered: set[tuple[str, str]] = set()
 
 class PluginError(TrihexError, RuntimeError):
     """A bad plugin property or configuration; the message starts with the plugin's name."""
-
-
-def power_of_two_sets(requested: int, per_set: int, cap: int, plugin: str | None = None
-                      ) -> int:
-    """Largest power of two <= requested that keeps sets * per_set within ``cap`` points
-    (the sampler's bank and the emitter's light pool). With ``plugin`` given, a value that
-    differs from ``requested`` is announced with a warning naming the plugin."""
-    n = 1 << max(0, int(requested).bit_length() - 1)
-    while n > 1 and n * per_set > cap:
-        n //= 2
-    if plugin is not None and n != requested:
-        why = (f"the cap of {cap} points at {per_set} per set" if n * 2 <= requested
-               and (n * 2) * per_set > cap else "a power of two")
-        warnings.warn(f"[{plugin}] property 'sets' = {requested} adjusted to {n} ({why})",
-                      stacklevel=3)
-    return n
 
 
 def prop_int(props, name: str, default: int, error: Callable[[str], Exception],

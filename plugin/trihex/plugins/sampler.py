@@ -17,8 +17,9 @@
  * - sets
    - |int|
    - Distinct point sets in the bank, at most 2^14 (the bank is built once per
-     configuration in a Python loop over the sets), rounded down to a power of two and to
-     at most 2^22 points in all (a warning names the value used). (Default: 256)
+     configuration and cached; the default configurations ship with the tables), rounded
+     down to a power of two and to at most 2^22 points in all (a warning names the value
+     used). (Default: 256)
  * - projections
    - |string|
    - ``stratified``: both 1D projections of every set stratified, its 2D order kept;
@@ -143,9 +144,10 @@ import numpy as np
 import warnings
 import weakref
 
-from trihex.plugins.bank import point_bank
+from trihex.runtime.bank import (MAX_BANK_POINTS, film_count_range, film_sets, point_bank,
+                                 power_of_two_sets)
 from trihex.plugins.filmsize import find_sensor_film
-from trihex.plugins.registry import (PluginError, check_properties, power_of_two_sets,
+from trihex.plugins.registry import (PluginError, check_properties,
                                      prop_int, prop_str)
 
 PLUGIN = "trihex"
@@ -153,9 +155,8 @@ PROJECTIONS = ("stratified", "trihex")
 _PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots",
           "film_width", "film_height", "mode")
 MODES = ("pixel", "film")
-_MAX_BANK_POINTS = 1 << 22          # cap on sets * spp (32 MiB of float32 pairs)
 MAX_SAMPLE_COUNT = 1 << 20
-MAX_SETS = 1 << 14                  # the bank is built in a Python loop over sets
+MAX_SETS = 1 << 14                  # a bank's build time grows with its sets
 
 
 def _error(message: str) -> PluginError:
@@ -241,7 +242,7 @@ def make_sampler_class(mi, dr):
             self._bank_key = None
             self.bank = mi.Float(0) if jit else None
             self.n_sets = power_of_two_sets(self.requested_sets, self.sample_count(),
-                                            _MAX_BANK_POINTS, f"{PLUGIN} sampler")
+                                            MAX_BANK_POINTS, f"{PLUGIN} sampler")
             self.film: tuple[int, int] | None = None
             self.spw: int | None = None
             self.layout: tuple[tuple[int, int] | None, int] | None = None
@@ -265,10 +266,21 @@ def make_sampler_class(mi, dr):
 
         # -- configuration -------------------------------------------------------------
         def _check_table(self) -> None:
+            """The table exists and is a LUT table (its metadata: the members are read only
+            when a bank or a film set is built)."""
             from trihex.tablefile import TableError
-            from trihex.runtime.lut import load_lut
+            from trihex.runtime.lut import lut_identity
             try:
-                load_lut(self.table)
+                lut_identity(self.table)
+            except TableError as exc:
+                raise _error(f"property 'table': {exc}") from None
+
+        @staticmethod
+        def _table_call(fn, *args):
+            """fn(*args), a TableError (a table read only now) as a one-line PluginError."""
+            from trihex.tablefile import TableError
+            try:
+                return fn(*args)
             except TableError as exc:
                 raise _error(f"property 'table': {exc}") from None
 
@@ -285,9 +297,10 @@ def make_sampler_class(mi, dr):
             key = (self.table, spp, self.requested_sets, self.base_seed, self.projections)
             if key == self._bank_key:
                 return
-            self.n_sets = power_of_two_sets(self.requested_sets, spp, _MAX_BANK_POINTS,
+            self.n_sets = power_of_two_sets(self.requested_sets, spp, MAX_BANK_POINTS,
                                             f"{PLUGIN} sampler")
-            arr = point_bank(self.table, spp, self.n_sets, self.base_seed, self.projections)
+            arr = self._table_call(point_bank, self.table, spp, self.n_sets, self.base_seed,
+                                   self.projections)
             self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
             self._bank_key = key
 
@@ -403,7 +416,8 @@ def make_sampler_class(mi, dr):
                 carry[0] = buf[m:]
 
             fs = film_set(w, h, self.spw, [self.base_seed, self._render_seed, self._pass,
-                                           0xF11A], load_lut(self.table), sink=sink)
+                                           0xF11A], self._table_call(load_lut, self.table),
+                          sink=sink)
             sink(n, np.zeros((0, 2), np.uint8), final=True)
             counts = fs.counts()
             lo, hi = int(counts.min()), int(counts.max())
@@ -457,8 +471,9 @@ def make_sampler_class(mi, dr):
             sizes = _FILM_BANKS["sizes"]
             for n in range(lo, hi + 1):
                 if n not in sizes:
-                    sizes[n] = film_bank(point_bank(self.table, n, sets, self.base_seed,
-                                                    self.projections), self.base_seed)
+                    sizes[n] = film_bank(self._table_call(point_bank, self.table, n, sets,
+                                                          self.base_seed, self.projections),
+                                         self.base_seed)
             if (lo, hi) not in _FILM_BANKS["flat"]:
                 offs = np.zeros(hi + 1, np.uint32)              # in points (x, y pairs)
                 offs[lo:] = np.cumsum([0] + [sets * n for n in range(lo, hi)])
@@ -659,22 +674,6 @@ def film_bank(bank: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
     perm = np.argsort(rng.random((sets, n)), axis=1).astype(np.uint32)
     points = np.take_along_axis(bank, order[..., None], axis=1)
     return np.ascontiguousarray(points.reshape(-1)), perm.reshape(-1)
-
-
-def film_count_range(spw: int) -> tuple[int, int]:
-    """Pixel counts a film set of ``spw`` points per pixel nearly always stays within: its
-    counts spread like spw^0.3 (standard deviation 0.45, 0.73, 1.15, 1.7, 2.5 at 1, 4, 16,
-    64, 256), and this range is about four of those either side."""
-    d = int(np.ceil(1.8 * spw ** 0.3))
-    return max(1, spw - d), spw + d
-
-
-def film_sets(requested: int, largest: int) -> int:
-    """Sets per size in film mode's per-pixel banks: a quarter of ``sets``, at least 16 (or
-    ``sets``, if fewer): every pixel's set is shifted at random, and a film set needs
-    banks of some 5-25 sizes, each built once per configuration and cached."""
-    return power_of_two_sets(min(requested, max(16, requested // 4)), largest,
-                             _MAX_BANK_POINTS)
 
 
 def _aligned(a: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 
 from trihex.cache import cache_load, cache_store
-from trihex.tablefile import TableError, load_table_mapped, table_array
+from trihex.tablefile import TableError, load_table_mapped, read_meta, table_array
 from trihex.runtime.tiling import Tiling, load_tiling
 from trihex.resources import resolve_table
 
@@ -310,3 +310,24 @@ def load_lut(table: str | os.PathLike | None = None) -> Lut:
     except OSError:
         mtime = -1.0
     return _load(str(path), mtime)
+
+
+@lru_cache(maxsize=32)
+def _identity(path: str, mtime: float) -> tuple[str | None, str | None]:
+    meta = read_meta(path, kind="lut")
+    return meta.get("checksum"), meta.get("tiling_checksum")
+
+
+def lut_identity(table: str | os.PathLike | None = None) -> tuple[str | None, str | None]:
+    """(table checksum, tiling checksum) of a LUT table from its metadata alone (no member
+    is read): what names the table's content in cache keys. A missing file or one that is
+    no LUT table raises the TableError ``load_lut`` would."""
+    if table == "raw":
+        lut = raw_lut(load_tiling())
+        return lut.meta.get("checksum"), lut.tiling.meta.get("checksum")
+    path = resolve_table(table if table is not None else "blue")
+    try:
+        mtime = path.stat().st_mtime
+    except OSError:
+        mtime = -1.0
+    return _identity(str(path), mtime)

@@ -65,7 +65,7 @@ def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, r
                          "mpts_per_s": count[-1] / t / 1e6, "numpy_seconds": np.nan,
                          "speed_vs_numpy": np.nan})
     if bank_spps:
-        from trihex.plugins.bank import build_bank
+        from trihex.runtime.bank import build_bank
         for spp in bank_spps:
             t = _best(lambda: build_bank(lut, spp, 256, 0), 1)
             rows.append({"mode": f"bank build ({spp} spp x 256 sets)", "n": spp * 256,

@@ -3,7 +3,7 @@ per placement), cached on disk by configuration, rebuilt from a bad cache entry.
 import numpy as np
 import pytest
 
-from trihex.plugins import bank as bk
+from trihex.runtime import bank as bk
 from trihex.runtime.lut import load_lut
 from trihex.runtime.uniform import sample_uniform, sample_uniform_sets
 
@@ -104,3 +104,50 @@ def test04_cache_off(cache, monkeypatch):
     monkeypatch.setenv("TRIHEX_CACHE", "0")
     bk.point_bank("blue", 4, 8, 0, "stratified")
     assert not cache.exists()
+
+
+def test05_shipped_banks_are_the_built_ones(cache):
+    """The banks shipped with the default table are the ones build_bank gives (bit for bit),
+    keyed by the committed table: a table rebuilt without its banks fails here."""
+    from trihex.runtime.lut import lut_identity
+    metas = [m for m, _ in bk._shipped_files()]
+    assert [m["table"] for m in metas] == ["blue"]
+    assert (metas[0]["table_checksum"], metas[0]["tiling_checksum"]) == lut_identity("blue")
+    lut = load_lut("blue")
+    for spp, sets in [(2, 256), (4, 256), (11, 64)]:
+        key = {"table_checksum": metas[0]["table_checksum"],
+               "tiling_checksum": metas[0]["tiling_checksum"], "spp": spp, "sets": sets,
+               "seed": 0, "projections": "stratified", "bank_version": bk.BANK_VERSION}
+        shipped = bk.shipped_bank(key)
+        assert shipped is not None and shipped.dtype == np.float32
+        assert np.array_equal(shipped, bk.build_bank(lut, spp, sets, 0, "stratified"))
+    assert bk.shipped_bank(dict(key, seed=1)) is None
+    assert bk.shipped_bank(dict(key, projections="trihex")) is None
+
+
+def test06_default_configurations_read_no_table_member(cache, monkeypatch):
+    """A default render's banks (pixel mode at power-of-two spp, film mode's per-pixel banks
+    around them) come from the shipped file: the table's members are never read."""
+    import trihex.runtime.lut as lm
+
+    def no_members(*args, **kwargs):
+        raise AssertionError("the table's members were read")
+
+    monkeypatch.setattr(lm, "load_lut", no_members)
+    for spp in (1, 16, 64, 256, 1024):
+        assert bk.point_bank("blue", spp, 256, 0).shape == (256, spp, 2)
+    lo, hi = bk.film_count_range(64)
+    for n in range(lo, hi + 1):
+        assert bk.point_bank("blue", n, bk.film_sets(256, hi), 0).shape == (64, n, 2)
+    assert not cache.exists()                       # nothing built, nothing stored
+    with pytest.raises(AssertionError, match="members were read"):
+        bk.point_bank("blue", 100, 256, 0)          # not shipped: built from the table
+
+
+def test07_ranks_round_trip_only_for_stratified_banks():
+    rng = np.random.default_rng(1)
+    ranks = np.argsort(rng.random((3, 300, 2)), axis=1)
+    bank = bk.from_ranks(ranks)
+    assert np.array_equal(bk.to_ranks(bank), ranks) and bk.to_ranks(bank).dtype == np.uint16
+    with pytest.raises(ValueError, match="not a stratified"):
+        bk.to_ranks(rng.random((3, 16, 2)).astype(np.float32))

@@ -7,6 +7,7 @@ projections are stratified (``latinize``).
 """
 from __future__ import annotations
 
+import warnings
 from functools import lru_cache
 
 import numpy as np
@@ -130,24 +131,119 @@ def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "s
     the cut edges of a planar patch meet: of ``candidates(spp)`` x sets placements, the
     sets with the lowest toroidal edge energy are kept.
 
-    Banks are cached in the process and on disk (``trihex.cache.cache_dir``), keyed by
-    the table's checksum, the arguments and :data:`BANK_VERSION`.
+    Banks come from the process, then from the banks shipped with the tables
+    (:func:`shipped_bank`: the default configurations, built offline), then from the disk
+    cache (``trihex.cache.cache_dir``), keyed by the table's checksum, the arguments and
+    :data:`BANK_VERSION`; else they are built (:func:`build_bank`) and stored there. The
+    table's members are read only to build one.
     """
-    from trihex.runtime.lut import load_lut
+    from trihex.runtime.lut import load_lut, lut_identity
     from trihex.cache import cache_load, cache_store
-    lut = load_lut(table)
-    key = {"table_checksum": lut.meta.get("checksum"),
-           "tiling_checksum": lut.tiling.meta.get("checksum"),
+    table_sum, tiling_sum = lut_identity(table)
+    key = {"table_checksum": table_sum, "tiling_checksum": tiling_sum,
            "spp": int(spp), "sets": int(sets), "seed": int(seed),
            "projections": str(projections), "bank_version": BANK_VERSION}
-    out = cache_load("bank", key)
-    if out is not None and out.shape == (sets, spp, 2) and out.dtype == np.float32:
-        out.setflags(write=False)
-        return out
-    out = build_bank(lut, spp, sets, seed, projections)
-    cache_store("bank", key, out)
+    out = shipped_bank(key)
+    if out is None:
+        out = cache_load("bank", key)
+        if out is None or out.shape != (sets, spp, 2) or out.dtype != np.float32:
+            out = build_bank(load_lut(table), spp, sets, seed, projections)
+            cache_store("bank", key, out)
     out.setflags(write=False)
     return out
+
+
+#: Folder (in the tables directory) of the banks shipped with the tables, one file per
+#: table (``trihex build banks``).
+SHIPPED_DIR = "banks"
+
+
+def shipped_bank(key: dict) -> np.ndarray | None:
+    """The bank of ``key`` (:func:`point_bank`'s cache key) from a shipped bank file whose
+    table checksum, tiling checksum, seed, projections and version match, else None."""
+    for meta, arrays in _shipped_files():
+        if all(meta.get(k) == key[k] for k in ("table_checksum", "tiling_checksum", "seed",
+                                                "projections", "bank_version")):
+            ranks = arrays.get(shipped_name(key["spp"], key["sets"]))
+            if ranks is not None and ranks.shape == (key["sets"], key["spp"], 2):
+                return from_ranks(ranks)
+    return None
+
+
+@lru_cache(maxsize=1)
+def _shipped_files() -> tuple[tuple[dict, dict], ...]:
+    """(meta, arrays) of every shipped bank file (verified against its checksum); files that
+    fail to load are skipped (their configurations are built)."""
+    from trihex.resources import tables_dir
+    from trihex.tablefile import TableError, load_table
+    out = []
+    for path in sorted((tables_dir() / SHIPPED_DIR).glob("*.npz")):
+        try:
+            arrays, meta = load_table(path, kind="bank")
+        except TableError:
+            continue
+        out.append((meta, arrays))
+    return tuple(out)
+
+
+def shipped_name(spp: int, sets: int) -> str:
+    """Member name of a (spp, sets) bank in a shipped bank file."""
+    return f"spp{int(spp)}_sets{int(sets)}"
+
+
+def to_ranks(bank: np.ndarray) -> np.ndarray:
+    """A stratified bank (sets, spp, 2) as its coordinate ranks (uint8, or uint16 past 256
+    points): the exact inverse of :func:`from_ranks` (a ValueError otherwise)."""
+    spp = bank.shape[1]
+    ranks = np.rint(bank.astype(np.float64) * spp - 0.5).astype(np.int64)
+    if ranks.min() < 0 or ranks.max() >= spp or not np.array_equal(from_ranks(ranks), bank):
+        raise ValueError("the bank is not a stratified one (coordinates (rank + 1/2) / spp)")
+    return ranks.astype(np.uint8 if spp <= 256 else np.uint16)
+
+
+def from_ranks(ranks: np.ndarray) -> np.ndarray:
+    """The stratified bank of coordinate ranks (sets, spp, 2): float32 (rank + 1/2) / spp,
+    rounded as :func:`build_bank` rounds :func:`latinize`'s output."""
+    spp = ranks.shape[1]
+    out = ((ranks.astype(np.int64) + 0.5) / spp).astype(np.float32)
+    np.minimum(out, np.float32(1.0) - np.float32(2.0 ** -24), out=out)
+    return out
+
+
+#: Cap on a bank's points (sets x spp: 32 MiB of float32 pairs).
+MAX_BANK_POINTS = 1 << 22
+
+
+def power_of_two_sets(requested: int, per_set: int, cap: int, plugin: str | None = None
+                      ) -> int:
+    """Largest power of two <= requested that keeps sets * per_set within ``cap`` points
+    (the sampler's bank and the emitter's light pool). With ``plugin`` given, a value that
+    differs from ``requested`` is announced with a warning naming the plugin."""
+    n = 1 << max(0, int(requested).bit_length() - 1)
+    while n > 1 and n * per_set > cap:
+        n //= 2
+    if plugin is not None and n != requested:
+        why = (f"the cap of {cap} points at {per_set} per set" if n * 2 <= requested
+               and (n * 2) * per_set > cap else "a power of two")
+        warnings.warn(f"[{plugin}] property 'sets' = {requested} adjusted to {n} ({why})",
+                      stacklevel=3)
+    return n
+
+
+def film_count_range(spw: int) -> tuple[int, int]:
+    """Pixel counts a film set of ``spw`` points per pixel nearly always stays within: its
+    counts spread like spw^0.3 (standard deviation 0.45, 0.73, 1.15, 1.7, 2.5 at 1, 4, 16,
+    64, 256), and this range is about four of those either side."""
+    d = int(np.ceil(1.8 * spw ** 0.3))
+    return max(1, spw - d), spw + d
+
+
+def film_sets(requested: int, largest: int) -> int:
+    """Sets per size in film mode's per-pixel banks: a quarter of ``sets``, at least 16 (or
+    ``sets``, if fewer): every pixel's set is shifted at random, and a film set needs
+    banks of some 5-25 sizes, each built once per configuration and cached."""
+    return power_of_two_sets(min(requested, max(16, requested // 4)), largest,
+                             MAX_BANK_POINTS)
 
 
 def build_bank(lut, spp: int, sets: int, seed: int, projections: str = "stratified"
