@@ -79,10 +79,14 @@ def test07_bad_callable_and_file(tmp_path):
         sample(100, density=tmp_path / "x.exr")
 
 
+CASES = ((20000, 0), (3000, 5), (200000, 1))
+
+
 @pytest.mark.parametrize("density", ["image", "callable"])
 def test08_blocks_and_threads_do_not_change_the_points(density, monkeypatch):
     """Adaptive sets are computed in blocks of tiles on threads: the same bits for any block
-    size and thread count."""
+    size and thread count (200,000 points: blocks past numpy's 256 KB temporary-elision
+    threshold, where scalar x array products would round as array x scalar ones)."""
     from trihex.runtime import adaptive, parallel
     from trihex.runtime.density import as_density
     from trihex.runtime.lut import load_lut
@@ -91,9 +95,26 @@ def test08_blocks_and_threads_do_not_change_the_points(density, monkeypatch):
     dens = as_density(np.where(xx > 0.4, 0.2 + yy, 0.0) if density == "image"
                       else (lambda xy: 0.05 + xy[:, 0] ** 2))
     monkeypatch.setattr(parallel, "THREADS", 1)
-    ref = [adaptive.sample_adaptive(n, dens, lut, seed=s) for n, s in ((20000, 0), (3000, 5))]
+    ref = [adaptive.sample_adaptive(n, dens, lut, seed=s) for n, s in CASES]
     for chunk, threads in ((512, 3), (4096, 2)):
         monkeypatch.setattr(adaptive, "CHUNK", chunk)
         monkeypatch.setattr(parallel, "THREADS", threads)
-        for (n, s), p in zip(((20000, 0), (3000, 5)), ref):
+        for (n, s), p in zip(CASES, ref):
             assert np.array_equal(adaptive.sample_adaptive(n, dens, lut, seed=s), p)
+
+
+def test09_callables_run_on_the_calling_thread_only():
+    """A user's density callable is called from the calling thread only, while the tile
+    work around it runs on the threads."""
+    import threading
+    from trihex.runtime import parallel
+    seen = set()
+
+    def dens(xy):
+        seen.add(threading.get_ident())
+        return 0.05 + xy[:, 0] ** 2
+
+    pts = sample(300000, seed=2, density=dens)
+    assert seen == {threading.get_ident()}
+    assert parallel.threads(8, 1) == 1 or len(threading.enumerate()) > 1     # threads ran
+    assert abs(len(pts) - 300000) < 3000

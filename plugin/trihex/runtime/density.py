@@ -95,7 +95,8 @@ class Density:
     box_mean: BoxQuery
     positive: bool = False                 # > 0 everywhere (no zero-density region to drop)
     exact_bound: bool = False              # box_max is a true upper bound (images)
-    thread_safe: bool = True               # may be evaluated from several threads at once
+    thread_safe: bool = True               # evaluate/box_mean may run on several threads
+    #                                        (box_max always may: a pyramid lookup)
 
 
 def _pyramids(img: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -175,7 +176,8 @@ def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> D
 
     def evaluate(pts: np.ndarray) -> np.ndarray:
         v = np.asarray(fn(pts), dtype=np.float64).reshape(-1)
-        if np.isnan(v).any() or (v < 0).any() or np.isinf(v).any():
+        # two reductions, no temporaries: a NaN makes min() NaN, an infinity shows in one
+        if len(v) and not (v.min() >= 0 and np.isfinite(v.max())):
             raise DensityError("density callable returned negative or non-finite values")
         return v
 

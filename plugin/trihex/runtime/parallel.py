@@ -66,3 +66,77 @@ def map_blocks(fn, count: int, block: int, per_thread: int = 2, serial: bool = F
     if t == 1:
         return [fn(s) for s in slices]
     return list(_executor(t).map(fn, slices))
+
+
+
+def pipeline(items: list, steps: list, depth: int | None = None) -> list:
+    """Each item through ``steps`` in turn, [(fn, threaded), ...]: threaded steps run on the
+    pool, the others on the calling thread (a user's callable), while later items' threaded
+    steps go on around them. The results in item order; ``depth`` items at most in flight
+    (default: the thread count + 1, which bounds the working memory)."""
+    from collections import deque
+    t = threads(len(items), 1)
+    if t == 1:
+        out = []
+        for item in items:
+            for fn, _ in steps:
+                item = fn(item)
+            out.append(item)
+        return out
+    ex = _executor(t)
+    depth = depth or t + 1
+    out: list = [None] * len(items)
+    flight: deque = deque()                     # [index, next step, value or future]
+
+    def advance(entry: list) -> bool:
+        """Run the entry's calling-thread steps up to its next threaded one (submitted);
+        True when it is done."""
+        i, k, v = entry
+        if k > 0 and steps[k - 1][1]:
+            v = v.result()
+        while k < len(steps) and not steps[k][1]:
+            v = steps[k][0](v)
+            k += 1
+        if k == len(steps):
+            out[i] = v
+            return True
+        entry[1], entry[2] = k + 1, ex.submit(steps[k][0], v)
+        return False
+
+    nxt = 0
+    while flight or nxt < len(items):
+        while len(flight) < depth and nxt < len(items):
+            entry = [nxt, 0, items[nxt]]
+            nxt += 1
+            if not advance(entry):
+                flight.append(entry)
+        entry = flight.popleft()
+        if not advance(entry):
+            flight.append(entry)
+    return out
+
+
+def map_items(fn, items: list, per_thread: int = 1) -> list:
+    """[fn(item) for item in items], in order, spread over the threads (``fn`` independent
+    per item)."""
+    t = threads(len(items), per_thread)
+    if t == 1:
+        return [fn(i) for i in items]
+    return list(_executor(t).map(fn, items))
+
+
+def concatenate(arrays: list) -> "np.ndarray":
+    """``np.concatenate(arrays)`` along the first axis (non-empty list of arrays of one
+    dtype and row shape), the copies (and the output's first page touches) shared out to
+    the threads."""
+    import numpy as np
+    sizes = [len(a) for a in arrays]
+    ends = np.cumsum(sizes)
+    out = np.empty((int(ends[-1]),) + arrays[0].shape[1:], arrays[0].dtype)
+
+    def work(start: int, stop: int) -> None:
+        for i in range(start, stop):
+            out[ends[i] - sizes[i]:ends[i]] = arrays[i]
+
+    run_shares(len(arrays), 1, work)
+    return out

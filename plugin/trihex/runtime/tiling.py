@@ -131,7 +131,9 @@ class Placement:
     def to_unit(self, z: np.ndarray, level: int | None = None) -> np.ndarray:
         """Map complex positions of a level (default: the final one) to unit coordinates."""
         lev = self.level if level is None else level
-        return (self.scale * hx.ALPHA_C ** (self.level - lev)) * z + self.shift
+        out = (self.scale * hx.ALPHA_C ** (self.level - lev)) * z
+        out += self.shift
+        return out
 
     def from_unit(self, u: np.ndarray) -> np.ndarray:
         return (np.asarray(u) - self.shift) / self.scale
