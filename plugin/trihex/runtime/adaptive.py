@@ -31,6 +31,7 @@ from trihex.runtime.uniform import _NEED, _SLACK
 _LAM = hx.LAMBDA
 MAX_LEVEL = 14
 CHUNK = 1 << 15                 # final tiles per block (their children stay in cache)
+KID_CHUNK = 1 << 11             # parents per part of the next level (parts spread on threads)
 
 
 _BELOW_ONE = np.nextafter(1, 0)
@@ -114,7 +115,7 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
             cands = [candidates(part, cmax, f_all[b:b + CHUNK])
                      for b in range(0, len(f_all), CHUNK)]
             go = np.flatnonzero(~final)
-            kids = [children(part, go[b:b + CHUNK // 4]) for b in range(0, len(go), CHUNK // 4)]
+            kids = [children(part, go[b:b + KID_CHUNK]) for b in range(0, len(go), KID_CHUNK)]
             return part, cands, kids
 
         def candidates(part: _Part, cmax: np.ndarray, idx: np.ndarray) -> tuple:
