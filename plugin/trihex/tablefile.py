@@ -16,6 +16,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -118,6 +119,20 @@ def read_meta(path: str | os.PathLike, kind: str | None = None) -> dict:
         raise TableError(f"table file {path} is truncated or corrupt ({exc}); {_FIX}") from None
     _check_meta(path, meta, kind)
     return meta
+
+
+def read_member(path: str | os.PathLike, name: str) -> np.ndarray | None:
+    """One array of a table file, read alone (its zip CRC-32 checked, not the table's
+    SHA-256: for files whose members are independent records); None if it is absent."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if f"{name}.npy" not in zf.namelist():
+                return None
+            data = zf.read(f"{name}.npy")
+        return np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, zlib.error) as exc:
+        raise TableError(f"table file {path} is truncated or corrupt ({exc}); {_FIX}") from None
 
 
 def load_table_mapped(path: str | os.PathLike, kind: str | None = None

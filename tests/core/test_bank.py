@@ -110,7 +110,7 @@ def test05_shipped_banks_are_the_built_ones(cache):
     """The banks shipped with the default table are the ones build_bank gives (bit for bit),
     keyed by the committed table: a table rebuilt without its banks fails here."""
     from trihex.runtime.lut import lut_identity
-    metas = [m for m, _ in bk._shipped_files()]
+    metas = [m for _, m in bk._shipped_files()]
     assert [m["table"] for m in metas] == ["blue"]
     assert (metas[0]["table_checksum"], metas[0]["tiling_checksum"]) == lut_identity("blue")
     lut = load_lut("blue")
@@ -151,3 +151,24 @@ def test07_ranks_round_trip_only_for_stratified_banks():
     assert np.array_equal(bk.to_ranks(bank), ranks) and bk.to_ranks(bank).dtype == np.uint16
     with pytest.raises(ValueError, match="not a stratified"):
         bk.to_ranks(rng.random((3, 16, 2)).astype(np.float32))
+
+
+def test08_a_corrupt_shipped_bank_is_rebuilt(cache, tmp_path, monkeypatch):
+    """A shipped bank file with a damaged member gives the built bank, never its bytes."""
+    import shutil
+    import trihex.resources as res
+    tables = tmp_path / "tables"
+    shutil.copytree(res.tables_dir(), tables)
+    path = tables / bk.SHIPPED_DIR / "blue.npz"
+    data = bytearray(path.read_bytes())
+    at = data.find(b"spp4_sets256.npy") + 200                   # inside that member's data
+    data[at] ^= 0xFF
+    path.write_bytes(bytes(data))
+    monkeypatch.setenv("TRIHEX_TABLES", str(tables))
+    bk._shipped_files.cache_clear()
+    try:
+        built = bk.build_bank(load_lut("blue"), 4, 256, 0, "stratified")
+        assert np.array_equal(bk.point_bank("blue", 4, 256, 0), built)
+        assert len(list(cache.glob("bank-*.bin"))) == 1           # built and cached
+    finally:
+        bk._shipped_files.cache_clear()

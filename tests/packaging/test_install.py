@@ -21,7 +21,7 @@ from trihex.resources import scenes_dir, tables_dir
 assert 'site-packages' in str(tables_dir()) and (tables_dir() / 'blue.npz').is_file()
 assert (scenes_dir() / 'envmaps' / 'sunset.exr').is_file()
 from trihex.runtime.bank import _shipped_files
-assert [m['table'] for m, _ in _shipped_files()] == ['blue']      # the shipped banks
+assert [m['table'] for _, m in _shipped_files()] == ['blue']      # the shipped banks
 mi.set_variant('scalar_rgb'); trihex.register()
 scene = mi.load_string('''<scene version="3.0.0"><integrator type="path"/>
 <sensor type="perspective"><film type="hdrfilm"><integer name="width" value="8"/>

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warnings
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -160,29 +161,33 @@ SHIPPED_DIR = "banks"
 
 def shipped_bank(key: dict) -> np.ndarray | None:
     """The bank of ``key`` (:func:`point_bank`'s cache key) from a shipped bank file whose
-    table checksum, tiling checksum, seed, projections and version match, else None."""
-    for meta, arrays in _shipped_files():
+    table checksum, tiling checksum, seed, projections and version match, else None (also
+    when the member is unreadable: the bank is then built)."""
+    from trihex.tablefile import TableError, read_member
+    for path, meta in _shipped_files():
         if all(meta.get(k) == key[k] for k in ("table_checksum", "tiling_checksum", "seed",
                                                 "projections", "bank_version")):
-            ranks = arrays.get(shipped_name(key["spp"], key["sets"]))
+            try:
+                ranks = read_member(path, shipped_name(key["spp"], key["sets"]))
+            except TableError:
+                return None
             if ranks is not None and ranks.shape == (key["sets"], key["spp"], 2):
                 return from_ranks(ranks)
     return None
 
 
 @lru_cache(maxsize=1)
-def _shipped_files() -> tuple[tuple[dict, dict], ...]:
-    """(meta, arrays) of every shipped bank file (verified against its checksum); files that
-    fail to load are skipped (their configurations are built)."""
+def _shipped_files() -> tuple[tuple[Path, dict], ...]:
+    """(path, meta) of every shipped bank file (its metadata only: a bank is read alone, its
+    zip CRC checked, when asked for); unreadable files are skipped."""
     from trihex.resources import tables_dir
-    from trihex.tablefile import TableError, load_table
+    from trihex.tablefile import TableError, read_meta
     out = []
     for path in sorted((tables_dir() / SHIPPED_DIR).glob("*.npz")):
         try:
-            arrays, meta = load_table(path, kind="bank")
+            out.append((path, read_meta(path, kind="bank")))
         except TableError:
             continue
-        out.append((meta, arrays))
     return tuple(out)
 
 
