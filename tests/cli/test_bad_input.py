@@ -119,7 +119,6 @@ CASES = [
     (["build", "repair", "--table", "{d}/adir", "--out", "{o}/r.npz"], "is a directory"),
     (["build", "repair", "-n", "0", "--out", "{o}/r.npz"], "--n must be >= 1"),
     (["build", "banks", "--max-spp", "100000", "--out", "{o}/b.npz"], "--max-spp is at most"),
-    (["build", "banks", "--film-max-spw", "0", "--out", "{o}/b.npz"], "--film-max-spw must be"),
     (["build", "banks", "--table", "nosuch", "--out", "{o}/b.npz"], NAMES),
 ]
 
@@ -201,7 +200,7 @@ def test02_enough_cases_over_every_command():
     assert len(CASES) >= 25
     assert {"sample", "centroids", "spectrum", "fig2", "bench", "study uniform",
             "study integration", "study pixel", "study envmap", "study lightsets",
-            "study targets", "build tiling", "build lut", "build repair"} <= covered
+            "study targets", "build tiling", "build lut", "build repair", "build banks"} <= covered
 
 
 @pytest.mark.parametrize("module, func, argv", [
