@@ -9,14 +9,16 @@ from trihex.runtime import tiling as T
 
 
 def test01_quick_build_is_deterministic_and_usable(tmp_path):
-    outs = []
-    for i in range(2):
-        out = tmp_path / f"t{i}.npz"
-        res = subprocess.run([sys.executable, "-m", "trihex_builder.cli", "tiling", "--out", str(out),
-                              "--seed", "4", "--solutions", "2", "--rank-level", "2",
-                              "--rank-roots", "1", "--quiet"], capture_output=True, text=True)
-        assert res.returncode == 0, res.stderr
-        outs.append(out.read_bytes())
+    """Two builds of one seed (run side by side, one worker each) give the same bytes."""
+    procs = [subprocess.Popen([sys.executable, "-m", "trihex_builder.cli", "tiling", "--out",
+                               str(tmp_path / f"t{i}.npz"), "--seed", "4", "--solutions", "2",
+                               "--rank-level", "2", "--rank-roots", "1", "--workers", "1",
+                               "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              text=True) for i in range(2)]
+    for proc in procs:
+        _, err = proc.communicate()
+        assert proc.returncode == 0, err
+    outs = [(tmp_path / f"t{i}.npz").read_bytes() for i in range(2)]
     assert outs[0] == outs[1]
     pts = T.centroids("irregular-trihex", 1000, seed=0, table=tmp_path / "t0.npz")
     assert abs(len(pts) - 1000) < 60
