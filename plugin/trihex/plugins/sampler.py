@@ -267,11 +267,14 @@ def make_sampler_class(mi, dr):
         # -- configuration -------------------------------------------------------------
         def _check_table(self) -> None:
             """The table exists and is a LUT table (its metadata: the members are read only
-            when a bank or a film set is built)."""
+            when a bank or a film set is built). Film mode needs them for every film set:
+            they are loaded here, while Mitsuba loads the rest of the scene."""
             from trihex.tablefile import TableError
-            from trihex.runtime.lut import lut_identity
+            from trihex.runtime.lut import load_lut, lut_identity
             try:
                 lut_identity(self.table)
+                if self.mode == "film":
+                    load_lut(self.table)
             except TableError as exc:
                 raise _error(f"property 'table': {exc}") from None
 
