@@ -304,12 +304,17 @@ def load_lut(table: str | os.PathLike | None = None) -> Lut:
     """Load (and cache) a LUT table by name ('blue') or path; 'raw' gives centroids."""
     if table == "raw":
         return raw_lut(load_tiling())
+    return _load(*_cache_key(table))
+
+
+def _cache_key(table: str | os.PathLike | None) -> tuple[str, float]:
+    """(path, modification time) of a table name or path: what the loaders cache by."""
     path = resolve_table(table if table is not None else "blue")
     try:
         mtime = path.stat().st_mtime
     except OSError:
         mtime = -1.0
-    return _load(str(path), mtime)
+    return str(path), mtime
 
 
 @lru_cache(maxsize=32)
@@ -325,9 +330,4 @@ def lut_identity(table: str | os.PathLike | None = None) -> tuple[str | None, st
     if table == "raw":
         lut = raw_lut(load_tiling())
         return lut.meta.get("checksum"), lut.tiling.meta.get("checksum")
-    path = resolve_table(table if table is not None else "blue")
-    try:
-        mtime = path.stat().st_mtime
-    except OSError:
-        mtime = -1.0
-    return _identity(str(path), mtime)
+    return _identity(*_cache_key(table))
