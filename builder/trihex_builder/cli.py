@@ -93,26 +93,25 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                          "then 0.70 d_hex (mean push over each entry's occurrences; 70 rounds "
                          "of --batch sets), and write the table in its own format (~2 min for "
                          "the default table).")
-    rep.add_argument("--table", default="blue", help="table name or path (default blue)")
     rep.add_argument("--out", default=None, help="default: overwrite the input table")
     rep.add_argument("-n", type=int, default=4096, help="points per set (default 4096)")
     rep.add_argument("--batch", type=int, default=60, help="sets per round (default 60)")
     rep.add_argument("--seed", type=int, default=0, help="seed of the sampled sets (default 0)")
-    rep.add_argument("--quiet", action="store_true", help="no progress bar")
     bnk = sub.add_parser("banks", help="the sampler's default banks, shipped with a table",
                          description="Build the point banks of the trihex sampler's default "
                          "configurations (sets 256, seed 0, stratified projections; every "
                          "power-of-two spp up to --max-spp, and film mode's per-pixel banks up "
                          "to --film-max-spw) for a table, so that a first render reads them "
-                         "instead of building them (~1 min on 2 cores, 2 MB). Rebuild them "
+                         "instead of building them (~15 s on 2 cores, 2 MB). Rebuild them "
                          "whenever the table changes: a stale file is ignored.")
-    bnk.add_argument("--table", default="blue", help="table name or path (default blue)")
     bnk.add_argument("--out", default=None, help="default tables/banks/TABLE.npz")
     bnk.add_argument("--max-spp", type=int, default=1024,
                      help="largest pixel-mode spp shipped (default 1024)")
     bnk.add_argument("--film-max-spw", type=int, default=128,
                      help="largest film-mode samples per pixel shipped (default 128)")
-    bnk.add_argument("--quiet", action="store_true", help="no progress bar")
+    for q in (rep, bnk):
+        q.add_argument("--table", default="blue", help="table name or path (default blue)")
+        q.add_argument("--quiet", action="store_true", help="no progress bar")
     for q in (lut, stt):
         q.add_argument("--tiling", default=None, help="tiling table (default tables/tiling.npz)")
     for q in (t, lut, stt):

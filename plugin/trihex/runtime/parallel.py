@@ -58,17 +58,6 @@ def run_shares(count: int, block: int, work, per_thread: int = 4) -> list:
     return [f.result() for f in [ex.submit(work, cuts[i], cuts[i + 1]) for i in range(t)]]
 
 
-def map_blocks(fn, count: int, block: int, per_thread: int = 2, serial: bool = False) -> list:
-    """[fn(slice) for each block of ``block`` items of [0, count)], in order, blocks spread
-    over the threads (``fn`` independent per block; ``serial``: in the calling thread)."""
-    slices = [slice(b, min(b + block, count)) for b in range(0, count, block)]
-    t = 1 if serial else threads(len(slices), per_thread)
-    if t == 1:
-        return [fn(s) for s in slices]
-    return list(_executor(t).map(fn, slices))
-
-
-
 def pipeline(items: list, steps: list, depth: int | None = None) -> list:
     """Each item through ``steps`` in turn, [(fn, threaded), ...]: threaded steps run on the
     pool, the others on the calling thread (a user's callable), while later items' threaded
