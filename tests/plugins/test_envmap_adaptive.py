@@ -80,6 +80,13 @@ def test03_cell_density_and_warp_tables():
     st = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
     vals = bilinear(lum, latlong(st)).reshape(600, 600)
     assert np.allclose(d, vals.reshape(6, 100, 10, 60).mean(axis=(1, 3)), rtol=2e-3)
+    # the separable mean equals bilinear() at every midpoint averaged per cell (a grid
+    # finer than the map, odd sizes, k = 3)
+    e = cell_density(lum, supersample=3, shape=(7, 13))
+    gs, gt = (np.arange(39) + 0.5) / 39, (np.arange(21) + 0.5) / 21
+    pts = np.stack(np.meshgrid(gs, gt), -1).reshape(-1, 2)
+    direct = bilinear(lum, latlong(pts)).reshape(7, 3, 13, 3).mean(axis=(1, 3))
+    assert np.allclose(e, direct, rtol=1e-13, atol=0)
     # support is kept where the sampled mean vanishes but the interpolant does not
     spike = np.zeros((8, 16))
     spike[0, 3] = 1.0

@@ -115,23 +115,52 @@ def grid_shape(lum: np.ndarray) -> tuple[int, int]:
     return max(h, MIN_GRID[0]), max(w, MIN_GRID[1])
 
 
+def _axis_weights(coord: np.ndarray, size: int, periodic: bool) -> tuple[np.ndarray, ...]:
+    """``bilinear``'s weights along one axis at texel coordinates ``coord`` (M, k): the
+    lower texel index (M, k), the upper one and the upper weight."""
+    if periodic:
+        lo = np.floor(coord)
+        t = coord - lo
+        lo = lo.astype(np.int64) % size
+        return lo, (lo + 1) % size, t
+    coord = np.clip(coord, 0, size - 1)
+    lo = np.minimum(np.floor(coord), size - 2)
+    return lo.astype(np.int64), lo.astype(np.int64) + 1, coord - lo
+
+
+def _axis_mean(values: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: np.ndarray,
+               axis: int) -> np.ndarray:
+    """Mean over k sub-samples of the linear interpolation of ``values`` along ``axis`` at
+    (M, k) weights (``_axis_weights``): that axis of ``values`` becomes M long."""
+    out = 0.0
+    for a in range(lo.shape[1]):
+        tw = np.expand_dims(t[:, a], 1 - axis)
+        out = out + (np.take(values, lo[:, a], axis=axis) * (1 - tw)
+                     + np.take(values, hi[:, a], axis=axis) * tw)
+    return out / lo.shape[1]
+
+
 def cell_density(lum: np.ndarray, supersample: int | None = None,
                  shape: tuple[int, int] | None = None) -> np.ndarray:
     """(R, C) piecewise-constant sampling density on the equal-area square (default shape:
     ``grid_shape``): the mean of the bilinear luminance over each cell (``supersample``^2
-    midpoints), floored where the mean vanishes but the interpolant does not."""
+    midpoints), floored where the mean vanishes but the interpolant does not.
+
+    The midpoints form a product grid and ``latlong`` maps s and t separately, so the mean
+    is separable: interpolated and averaged along u (columns), then along v (rows); the
+    same values as ``bilinear`` at every midpoint, summed in another order.
+    """
+    h, w = lum.shape
     rows, cols = shape or grid_shape(lum)
     k = supersample or (4 if rows * cols <= 1 << 20 else 2)
     g = (np.arange(k) + 0.5) / k
-    out = np.empty((rows, cols))
-    step = max(1, (1 << 22) // (cols * k * k))       # rows per chunk: bounded memory
-    cs = (np.arange(cols)[:, None] + g[None, :]).ravel() / cols
-    for r0 in range(0, rows, step):
-        rr = np.arange(r0, min(rows, r0 + step))
-        ts = ((rr[:, None] + g[None, :]).ravel()) / rows
-        st = np.stack(np.meshgrid(cs, ts), -1).reshape(-1, 2)
-        vals = bilinear(lum, latlong(st)).reshape(len(rr), k, cols, k)
-        out[rr] = vals.mean(axis=(1, 3))
+    s = (np.arange(cols)[:, None] + g[None, :]) / cols                      # (C, k)
+    t = (np.arange(rows)[:, None] + g[None, :]) / rows                      # (R, k)
+    v = np.arccos(np.clip(1 - 2 * t, -1, 1)) / np.pi
+    x_lo, x_hi, tx = _axis_weights(s * w - 0.5, w, periodic=True)
+    y_lo, y_hi, ty = _axis_weights(v * (h - 1), h, periodic=False)
+    by_col = _axis_mean(lum, x_lo, x_hi, tx, axis=1)                        # (H, C)
+    out = _axis_mean(by_col, y_lo, y_hi, ty, axis=0)                        # (R, C)
     bound = _cell_bound(lum, rows, cols)
     return np.where((out <= 0) & (bound > 0), SUPPORT_FLOOR * bound, np.maximum(out, 0.0))
 
