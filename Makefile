@@ -2,6 +2,8 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
+# test workers (pytest-xdist; one test file per worker, so module fixtures run once)
+TEST_WORKERS ?= auto
 
 # drjit's LLVM backend (variant llvm_ad_rgb) aborts with "LLVM ERROR: Cannot select ...
 # fminimum" on LLVM 14/15: it needs LLVM >= 19, found by trihex.llvm (the same search the
@@ -38,7 +40,7 @@ llvm: $(VENV)/.installed
 setup: $(VENV)/.installed llvm
 
 test: setup
-	$(WITH_LLVM) $(BIN)/python -m pytest
+	$(WITH_LLVM) $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 demo: setup
 	$(WITH_LLVM) $(BIN)/trihex fig2 --out results/fig2
