@@ -176,6 +176,21 @@ def load_table_mapped(path: str | os.PathLike, kind: str | None = None
     return arrays, meta, False
 
 
+def release_pages(arrays: dict[str, np.ndarray]) -> None:
+    """Drop this process's resident pages of the memory-mapped members among ``arrays``
+    (read-only file maps: a later touch reads them again from the OS page cache), e.g.
+    after a check that read every element once. Other arrays are left alone."""
+    import mmap
+    advice = getattr(mmap, "MADV_DONTNEED", None)
+    for a in arrays.values():
+        m = getattr(a, "_mmap", None) if isinstance(a, np.memmap) else None
+        if advice is not None and m is not None:
+            try:
+                m.madvise(advice)
+            except (OSError, ValueError):
+                pass
+
+
 _STREAM_CHUNK = 1 << 22
 
 

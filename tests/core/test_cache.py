@@ -127,3 +127,35 @@ def test07_first_load_streams_into_the_cache_and_checks_the_table(cache, tmp_pat
     with pytest.raises(tf.TableError, match="truncated or corrupt"):
         tf.load_table_mapped(trunc, kind="lut")
     assert not list(fresh.iterdir())
+
+
+def _mapped_rss_kb(path) -> int | None:
+    """Resident kB of this process's mappings of ``path`` (/proc/self/smaps), None off Linux."""
+    try:
+        text = open("/proc/self/smaps").read()
+    except OSError:
+        return None
+    total, inside = 0, False
+    for line in text.splitlines():
+        if line[:1].isdigit() or line[:1] in "abcdef" and "-" in line.split()[0]:
+            inside = line.rstrip().endswith(str(path))
+        elif inside and line.startswith("Rss:"):
+            total += int(line.split()[1])
+    return total
+
+
+def test10_release_pages_after_a_full_read(cache):
+    """A full read makes a mapped member resident; release_pages hands those pages back and
+    the member still reads the same values (a first load_lut does this after its checks)."""
+    a = np.arange(1 << 20, dtype=np.float64)                     # 8 MiB
+    path = tc.cache_store("t", {"x": 2}, a)
+    m = tc.cache_load("t", {"x": 2}, mmap=True)
+    plain = np.ones(3)
+    assert float(m.sum()) == float(a.sum())                      # touches every page
+    before = _mapped_rss_kb(path)
+    if before is None:
+        pytest.skip("needs /proc/self/smaps")
+    assert before > 6000
+    tf.release_pages({"m": m, "plain": plain})
+    assert _mapped_rss_kb(path) < before / 4
+    assert np.array_equal(m, a) and np.array_equal(plain, np.ones(3))

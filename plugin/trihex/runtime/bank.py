@@ -83,7 +83,7 @@ def lowest_energy(cand: np.ndarray, sets: int, k_max: int) -> np.ndarray:
     form decides among those. Many candidates share the band only for sets with
     mathematically equal energies (mirror images, repeated latinized sets at tiny spp).
     """
-    batch = max(1, (1 << 22) // (cand.shape[1] * 4 * (k_max + 1)))
+    batch = max(1, (1 << 20) // (cand.shape[1] * 4 * (k_max + 1)))
     energy = np.concatenate([toroidal_energy(cand[i:i + batch], k_max)
                              for i in range(0, len(cand), batch)])
     if sets >= len(energy):
@@ -251,15 +251,21 @@ def film_sets(requested: int, largest: int) -> int:
                              MAX_BANK_POINTS)
 
 
+#: Placements sampled at once when a bank is built (bounds the descent's working set).
+BUILD_BLOCK = 256
+
+
 def build_bank(lut, spp: int, sets: int, seed: int, projections: str = "stratified"
                ) -> np.ndarray:
     """The bank of :func:`point_bank`, built (no cache): all candidate placements are
-    sampled together (``sample_uniform_sets``, in blocks of about 2^18 points)."""
+    sampled together (``sample_uniform_sets``, in blocks of at most :data:`BUILD_BLOCK`
+    placements and about 2^18 points: a placement's descent holds a few hundred tiles
+    whatever its spp, so small sets are bounded by the placement count)."""
     from trihex.runtime.uniform import sample_uniform_sets
     ss = np.random.SeedSequence([seed, spp, 0x7A1E])
     factor = candidates(spp)
     children = ss.spawn(sets * factor)
-    block = max(1, (1 << 18) // spp)
+    block = max(1, min(BUILD_BLOCK, (1 << 18) // spp))
     cand = np.concatenate([sample_uniform_sets(spp, lut, children[i:i + block])
                            for i in range(0, len(children), block)])
     if projections == "stratified":

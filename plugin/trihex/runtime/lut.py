@@ -23,7 +23,8 @@ from functools import lru_cache
 import numpy as np
 
 from trihex.cache import cache_load, cache_store
-from trihex.tablefile import TableError, load_table_mapped, read_meta, table_array
+from trihex.tablefile import (TableError, load_table_mapped, read_meta, release_pages,
+                              table_array)
 from trihex.runtime.tiling import Tiling, load_tiling
 from trihex.resources import resolve_table
 
@@ -270,6 +271,7 @@ _CHECKS = 1
 @lru_cache(maxsize=8)
 def _load(path: str, mtime: float) -> Lut:
     arrays, meta, cached = load_table_mapped(path, kind="lut")
+    mapped = dict(arrays)
     # plain ndarray views of the memory maps (same pages): numpy's memmap subclass makes
     # every gather from them about 3x slower
     arrays = {k: np.asarray(v) for k, v in arrays.items()}
@@ -297,6 +299,7 @@ def _load(path: str, mtime: float) -> Lut:
                   tiling=tiling, meta=meta, row_type=row_type, packed=packed)
     if values:
         cache_store("lut-checked", mark, np.zeros(0, np.uint8))
+        release_pages(mapped)        # the checks touched every page; samplers touch few
     return lut
 
 
