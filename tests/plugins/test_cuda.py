@@ -1,4 +1,5 @@
-"""The plugins in ``cuda_ad_rgb``: the same samples and images as ``llvm_ad_rgb``.
+"""The plugins in ``cuda_ad_rgb`` (the same samples and images as ``llvm_ad_rgb``) and uniform
+sets built on the CUDA backend (the numpy path's bits).
 
 The sampler builds its bank on the host (numpy, shared by every variant) and answers
 ``next_*`` with Dr.Jit arithmetic, so the CUDA and LLVM backends give the same values for
@@ -82,3 +83,11 @@ def test04_envmap_same_directions_as_llvm():
         dirs.append((np.array(ds.d), np.array(ds.pdf), np.array(w)))
     for a, b in zip(*dirs):
         assert np.allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test05_uniform_sets_on_cuda_are_the_numpy_bits():
+    from trihex.sampling import sample
+    for n in (37, 5000, 300_000):
+        pts = sample(n, seed=5, backend="cuda")
+        got = np.stack([np.array(pts[0]), np.array(pts[1])], axis=-1)
+        assert np.array_equal(got.view(np.uint64), sample(n, seed=5).view(np.uint64))

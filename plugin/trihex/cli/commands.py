@@ -135,6 +135,9 @@ def add_bench(sub) -> None:
     p.add_argument("--repeats", type=positive_int, default=3, help="default 3")
     p.add_argument("--table", default=None, help="offset table (default blue)")
     p.add_argument("--density", default=None, help="density image for the adaptive rows")
+    p.add_argument("--backend", default="llvm", choices=("llvm", "cuda", "none"),
+                   help="Dr.Jit backend of the 'uniform, BACKEND' rows: the same sets built "
+                        "there (default llvm; none: numpy only)")
     p.add_argument("--csv", default=None, help="also write the rows as CSV")
     p.add_argument("--tables", default=None,
                    help="also time uniform sampling (n = 1e6, best of 5, interleaved) with each "
@@ -195,7 +198,12 @@ def run_bench(args) -> None:
     density = as_density(args.density) if args.density else None      # read before timing
     tables = _bench_tables(args.tables)
     sizes = tuple(10 ** k for k in range(3, args.max_exp + 1))
-    rows = bench.run_bench(sizes, table=args.table, repeats=args.repeats, density=density)
+    backend = None if args.backend == "none" else args.backend
+    if backend is not None:
+        from trihex.runtime.jit import jit_module
+        jit_module(backend)                                             # usable, or an error
+    rows = bench.run_bench(sizes, table=args.table, repeats=args.repeats, density=density,
+                           jit_backend=backend)
     bench.print_rows(rows)
     if csv_out:
         keys = list(rows[0])
@@ -204,12 +212,12 @@ def run_bench(args) -> None:
         bench.print_table_rows(bench.table_speeds(tables, repeats=max(args.repeats, 5)))
     if args.chart:
         chart = check_output(args.chart)
-        rows = bench.throughput_chart(chart, density=args.density)
+        rows = bench.throughput_chart(chart, density=args.density, jit_backend=backend)
         print(f"{'N':>9} {'uniform M/s':>12} {'adaptive M/s':>13} {'numpy M/s':>10} "
-              f"{'uniform x numpy':>16}")
+              f"{'uniform x numpy':>16} {'Dr.Jit M/s':>11}")
         for r in rows:
             print(f"{r['n']:>9} {r['uniform']:>12.2f} {r['adaptive']:>13.2f} {r['numpy']:>10.1f} "
-                  f"{r['uniform'] / r['numpy']:>16.3f}")
+                  f"{r['uniform'] / r['numpy']:>16.3f} {r.get('jit', np.nan):>11.2f}")
         print(f"wrote {chart}")
     if args.process or args.process_film:
         where = dict(scene=args.process_scene, res=args.process_size, pairs=args.pairs)

@@ -54,13 +54,18 @@ def _levels(n: int, root_radius: float, c: float | None = None) -> tuple[int, fl
 
 
 def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | None = None,
-                   c: float | None = UNIFORM_C, entries: bool = False):
+                   c: float | None = UNIFORM_C, entries: bool = False,
+                   backend: str | None = None):
     """Exactly n points in [0,1)^2 (float64 (n, 2)) for a random rigid placement.
 
     ``entries=True`` returns (points, entry, scale): each point's offset-table entry (flat
     index row * 37 * 36 + slot * 36 + column into ``lut.offsets``) and the complex factor
     that maps an offset change to the point's displacement (the builder's d_min repair).
+    ``backend`` 'llvm' or 'cuda' returns the same points as a Dr.Jit ``Array2f64`` of that
+    backend, built there (``trihex.runtime.jit``).
     """
+    if entries and backend is not None:
+        raise ValueError("entries are numpy-only (backend=None)")
     rules = lut.tiling.irregular
     rng = np.random.default_rng(seed)
     target = float(n)
@@ -70,7 +75,7 @@ def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | Non
         root_state = None
         if lut.state_trans is not None:
             root_state = int(lut.root_state[np.searchsorted(rules.root_types, pl.root_type)])
-        pts = _select(rules, lut, pl, level, cc, n, root_state, entries)
+        pts = _select(rules, lut, pl, level, cc, n, root_state, entries, backend)
         if pts is not None:
             return (*pts, pl.scale) if entries else pts
         target *= 1.25               # rare (tiny n): a denser placement, then truncation
@@ -80,7 +85,7 @@ def sample_uniform(n: int, lut: Lut, seed: int | None = 0, rotation: float | Non
 #: Parents per block in :func:`_select`: a block's (P, 36) complex positions stay in cache.
 BLOCK = 2048
 def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
-            root_state: int | None, entries: bool = False):
+            root_state: int | None, entries: bool = False, backend: str | None = None):
     """The n points of smallest dither key, each parent's offsets read in the column of
     its final kept count; None when even 36 children per parent give fewer than n.
 
@@ -184,6 +189,17 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
         run_shares(p_count, BLOCK, work)
         return out
 
+    def jit_points(inside: np.ndarray, column: np.ndarray, counts: np.ndarray):
+        """:func:`gather_kept` on the Dr.Jit backend: the same positions (the scaled
+        two-column table and the anchors from here, gathered and added there); columns
+        outside that table are gathered here and copied over."""
+        from trihex.runtime.jit import jit_module, kept_points
+        if sub_flat is not None and (column.min() >= lo and column.max() <= lo + 1):
+            table = sub_flat if scaled else np.multiply(sub_flat, a)
+            return kept_points(backend, table, rows2 + column, base[:, 0], inside, n)
+        pts = gather_kept(inside, column, counts)
+        return jit_module(backend).Array2f64(pts[:, 0], pts[:, 1])
+
     # parents whose every child position (any column) lies well inside the square keep all
     # children inside: only the others are placed in the first pass
     reach = lut.position_bound(rules) * abs(a) * (1 + 1e-9) + 1e-12
@@ -233,6 +249,8 @@ def _select(rules, lut: Lut, pl: Placement, level: int, c: float, n: int,
             counts = np.full(p_count, s0, np.int64)                       # interior parents:
             counts[chosen] += 1                                            # slots < s0 + chosen
             counts[border] = np.count_nonzero(inside[border], axis=1)
+            if backend is not None:
+                return jit_points(inside, column, counts)
             pts = gather_kept(inside, column, counts)
             if not entries:
                 return pts

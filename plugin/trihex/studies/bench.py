@@ -35,10 +35,13 @@ def smooth(xy):
 
 
 def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, repeats: int = 3,
-              density=None, bank_spps=(64, 256)) -> list[dict]:
+              density=None, bank_spps=(64, 256), jit_backend: str | None = "llvm"
+              ) -> list[dict]:
     """Rows (mode, n, seconds, M points/s, numpy seconds, ratio to numpy).
 
-    Uniform sampling and numpy's ``rng.random((n, 2))`` are timed interleaved. Adaptive rows
+    Uniform sampling and numpy's ``rng.random((n, 2))`` are timed interleaved, and with
+    ``jit_backend`` the same sets built on that Dr.Jit backend (left there, and copied back
+    to a numpy array). Adaptive rows
     cover ``density`` and, when it is another density, the smooth callable 0.05 + x^2 too.
     Bank rows time building the sampler's bank (256 sets, no cache) per spp in
     ``bank_spps``; their n is the bank's point count."""
@@ -52,6 +55,24 @@ def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, r
                                      lambda: rng.random((n, 2))], repeats)
         rows.append({"mode": "uniform", "n": n, "seconds": t, "mpts_per_s": n / t / 1e6,
                      "numpy_seconds": t_np, "speed_vs_numpy": t_np / t})
+    if jit_backend is not None:
+        import drjit as dr
+
+        def on_jit(n: int, copy: bool):
+            pts = sample(n, seed=1, table=lut, backend=jit_backend)
+            if copy:
+                np.array(pts)
+            dr.sync_thread()
+
+        on_jit(sizes[-1], False)                  # compile the kernel (cached afterwards)
+        for n in sizes:
+            t, t_copy, t_np = _best_interleaved([lambda: on_jit(n, False),
+                                                 lambda: on_jit(n, True),
+                                                 lambda: rng.random((n, 2))], repeats)
+            for mode, sec in ((f"uniform, {jit_backend} (Dr.Jit)", t),
+                              (f"uniform, {jit_backend}, copied to numpy", t_copy)):
+                rows.append({"mode": mode, "n": n, "seconds": sec, "mpts_per_s": n / sec / 1e6,
+                             "numpy_seconds": t_np, "speed_vs_numpy": t_np / sec})
     denss = [as_density(density if density is not None else smooth)]
     if density is not None:
         denss.append(as_density(smooth))
@@ -251,15 +272,17 @@ def print_process_rows(rows: list[dict], baseline: str = "multijitter") -> None:
 
 
 def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None,
-                     density=None, repeats: int = 3) -> list[dict]:
+                     density=None, repeats: int = 3, jit_backend: str | None = None
+                     ) -> list[dict]:
     """M points/s against N for uniform and adaptive sampling (and numpy's white noise, in
-    the same run), plotted to ``path``; returns the rows."""
+    the same run; with ``jit_backend`` uniform sets built on it too), plotted to ``path``;
+    returns the rows."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     lut = load_lut(table)
     sample(1000, table=lut)
-    dens = as_density(density if density is not None else (lambda xy: 0.05 + xy[:, 0] ** 2))
+    dens = as_density(density if density is not None else smooth)
     rng = np.random.default_rng(0)
     rows = []
     for n in sizes:
@@ -270,9 +293,22 @@ def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), 
         t_np = _best(lambda: rng.random((n, 2)), repeats)
         rows.append({"n": n, "uniform": n / t_u / 1e6, "adaptive": count[-1] / t_a / 1e6,
                      "numpy": n / t_np / 1e6})
+        if jit_backend is not None:
+            import drjit as dr
+
+            def on_jit():
+                sample(n, seed=1, table=lut, backend=jit_backend)
+                dr.sync_thread()
+
+            on_jit()
+            rows[-1]["jit"] = n / _best(on_jit, repeats) / 1e6
+    curves = [("uniform", "trihex uniform (numpy)"),
+              ("adaptive", f"trihex adaptive ({dens.name})"),
+              ("numpy", "numpy rng.random((N, 2))")]
+    if jit_backend is not None:
+        curves.insert(1, ("jit", f"trihex uniform (Dr.Jit {jit_backend}, left there)"))
     fig, ax = plt.subplots(figsize=(6, 4))
-    for key, label in (("uniform", "trihex uniform"), ("adaptive", f"trihex adaptive ({dens.name})"),
-                       ("numpy", "numpy rng.random((N, 2))")):
+    for key, label in curves:
         ax.loglog([r["n"] for r in rows], [r[key] for r in rows], "o-", label=label)
     ax.set_xlabel("N (points)")
     ax.set_ylabel("M points / s")
