@@ -189,6 +189,11 @@ mi.file_resolver().prepend(os.path.dirname(scene_xml))
 scene = mi.load_string(text, sampler=sampler, spp=spp, filter=rfilter)
 img = mi.render(scene, spp=int(spp))
 mi.util.write_bitmap(out, img)
+try:                                   # this process's own peak (not its parent's at fork)
+    hwm = open("/proc/self/status").read().split("VmHWM:")[1].split()[0]
+    sys.stderr.write(f"trihex-bench-peak-kib {hwm}\n")
+except (OSError, IndexError):
+    pass
 """
 #: The sampler whose whole-process cost ``render_process`` measures, per filter: film mode
 #: only under a filter other than the box (with a box it falls back to per-pixel sets).
@@ -196,18 +201,27 @@ PROCESS_SAMPLER = {"box": "trihex", "gaussian": "trihex-film"}
 
 
 def _run_process(args: list[str], env: dict) -> tuple[float, float]:
-    """(wall seconds, peak RSS MiB) of one child process (getrusage of the waited child)."""
+    """(wall seconds, peak RSS MiB) of one child process. The peak is the child's own VmHWM,
+    which it reports on Linux: getrusage's ru_maxrss of a child counts the parent's resident
+    memory it was forked from (a benchmark process holding 10^7 points made every child
+    read 1.2 GB); elsewhere ru_maxrss of the waited child."""
     import os
     import subprocess
     import sys
-    t = time.perf_counter()
-    pid = subprocess.Popen([sys.executable, "-c", PROCESS_SCRIPT, *args], env=env,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE).pid
-    _, status, usage = os.wait4(pid, 0)
-    wall = time.perf_counter() - t
+    import tempfile
+    with tempfile.TemporaryFile("w+") as err:
+        t = time.perf_counter()
+        pid = subprocess.Popen([sys.executable, "-c", PROCESS_SCRIPT, *args], env=env,
+                               stdout=subprocess.DEVNULL, stderr=err).pid
+        _, status, usage = os.wait4(pid, 0)
+        wall = time.perf_counter() - t
+        err.seek(0)
+        text = err.read()
     if status != 0:
-        raise RuntimeError(f"render process {args} failed (status {status})")
-    return wall, usage.ru_maxrss / 1024
+        raise RuntimeError(f"render process {args} failed (status {status}): {text[-500:]}")
+    peak = [line.split()[1] for line in text.splitlines()
+            if line.startswith("trihex-bench-peak-kib ")]
+    return wall, (int(peak[-1]) if peak else usage.ru_maxrss) / 1024
 
 
 def render_process(scene: str = "path_box", res: int | tuple = 256, spps=(16, 64, 256),
