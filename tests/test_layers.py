@@ -1,6 +1,6 @@
 """The house rules, read from the source: every trihex import goes down the layers, none loops.
 
-Layers, bottom to top: base (errors, resources, fileio, llvm, cache) -> table format -> runtime ->
+Layers, bottom to top: base (errors, resources, fileio, llvm, cache, memory) -> table format -> runtime ->
 analysis -> sampling API -> Mitsuba plugins -> studies -> CLI. The builder (trihex_builder)
 may import the base, the format, the runtime and the analysis, never the sampling API, the
 plugins, the studies, the CLI or matplotlib. ``python tests/test_layers.py`` prints the graph.
@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SOURCES = {"trihex": ROOT / "plugin" / "trihex", "trihex_builder": ROOT / "builder" / "trihex_builder"}
 LAYERS = {
     "trihex.errors": 0, "trihex.resources": 0, "trihex.fileio": 0, "trihex.llvm": 0,
-    "trihex.cache": 0,
+    "trihex.cache": 0, "trihex.memory": 0,
     "trihex.tablefile": 1,
     "trihex.runtime": 2,
     "trihex.analysis": 3,

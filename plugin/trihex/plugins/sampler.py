@@ -144,6 +144,7 @@ import numpy as np
 import warnings
 import weakref
 
+from trihex.memory import trim_heap
 from trihex.runtime.bank import (MAX_BANK_POINTS, film_count_range, film_sets, point_bank,
                                  power_of_two_sets)
 from trihex.plugins.filmsize import find_sensor_film
@@ -426,6 +427,8 @@ def make_sampler_class(mi, dr):
             lo, hi = int(counts.min()), int(counts.max())
             self._fs = fs
             self._film_banks(lo, hi)
+            self._table_call(load_lut, self.table).release_pages()   # before the render runs
+            trim_heap()
             start, hint = mi.UInt32(fs.start), mi.UInt32(fs.hint)
             fs.start = fs.hint = None                     # on the JIT side now
             # per lane, once (symbolic: these expressions enter the render kernel)

@@ -140,6 +140,7 @@ def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "s
     """
     from trihex.runtime.lut import load_lut, lut_identity
     from trihex.cache import cache_load, cache_store
+    from trihex.memory import trim_heap
     table_sum, tiling_sum = lut_identity(table)
     key = {"table_checksum": table_sum, "tiling_checksum": tiling_sum,
            "spp": int(spp), "sets": int(sets), "seed": int(seed),
@@ -148,8 +149,11 @@ def point_bank(table: str, spp: int, sets: int, seed: int, projections: str = "s
     if out is None:
         out = cache_load("bank", key)
         if out is None or out.shape != (sets, spp, 2) or out.dtype != np.float32:
-            out = build_bank(load_lut(table), spp, sets, seed, projections)
+            lut = load_lut(table)
+            out = build_bank(lut, spp, sets, seed, projections)
             cache_store("bank", key, out)
+            lut.release_pages()              # the build read much of the table once
+            trim_heap()
     out.setflags(write=False)
     return out
 

@@ -175,6 +175,11 @@ class Lut:
             cache["pairs"] = p.reshape(-1, 2).view(np.uint32).reshape(-1)
         return cache["pairs"]
 
+    def release_pages(self) -> None:
+        """Hand back the resident pages of this table's memory-mapped members (a build read
+        many of them once; later reads fault them in again from the OS page cache)."""
+        release_pages(self.__dict__.get("_mapped", {}))
+
     @property
     def fixed_orientation(self) -> bool:
         """Anisotropic tables: offsets hold in the lattice frame, so no random rotation."""
@@ -297,9 +302,10 @@ def _load(path: str, mtime: float) -> Lut:
         key, trans, root, row_type = _state_arrays(path, arrays, rows, n_types, values)
         lut = Lut(offsets=offsets, key_of_state=key, state_trans=trans, root_state=root,
                   tiling=tiling, meta=meta, row_type=row_type, packed=packed)
+    lut.__dict__["_mapped"] = mapped
     if values:
         cache_store("lut-checked", mark, np.zeros(0, np.uint8))
-        release_pages(mapped)        # the checks touched every page; samplers touch few
+        lut.release_pages()          # the checks touched every page; samplers touch few
     return lut
 
 
