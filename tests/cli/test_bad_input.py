@@ -102,6 +102,11 @@ CASES = [
      "comma-separated positive integers"),
     (["study", "lightsets", "--maps", "constant,nosuch", "--out", "{o}/l"],
      "unknown environment map 'nosuch'"),
+    (["study", "pixelsets", "--spp", "4,0", "--out", "{o}/p"],
+     "comma-separated positive integers"),
+    (["study", "pixelsets", "--sets", "100000", "--edges", "100000", "--out", "{o}/p"],
+     "over 2^31 point-edge tests"),
+    (["bench", "--backend", "metal"], "invalid choice: 'metal'"),
     (["study", "targets", "--tables", "nosuch", "--out", "{o}/t"], NAMES),
     (["study", "targets", "--tables", "blue", "--out", "{o}/t"], "has no target curve"),
     (["study", "targets", "--tables", ",", "--out", "{o}/t"], "--tables expects"),
@@ -199,7 +204,7 @@ def test02_enough_cases_over_every_command():
     covered = {_command(argv) for argv, _ in CASES}
     assert len(CASES) >= 25
     assert {"sample", "centroids", "spectrum", "fig2", "bench", "study uniform",
-            "study integration", "study pixel", "study envmap", "study lightsets",
+            "study integration", "study pixel", "study pixelsets", "study envmap", "study lightsets",
             "study targets", "build tiling", "build lut", "build repair", "build banks"} <= covered
 
 

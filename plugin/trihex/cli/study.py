@@ -22,8 +22,8 @@ def add_study(sub) -> None:
                        "'trihex study STUDY --help' lists a study's options.")
     studies = p.add_subparsers(dest="study", metavar="STUDY", required=True,
                                parser_class=type(p))
-    for add in (_add_uniform, _add_integration, _add_adaptive, _add_pixel, _add_envmap,
-                _add_lightsets, _add_targets):
+    for add in (_add_uniform, _add_integration, _add_adaptive, _add_pixel, _add_pixelsets,
+                _add_envmap, _add_lightsets, _add_targets):
         q = add(studies)
         q.add_argument("--out", default=_OUT, help=f"output directory (default {_OUT})")
         q.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -324,6 +324,40 @@ def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None
     for key, b in bias.items():
         print(f"bias {key}: mean of {b['renders']} renders at {b['spp']} spp, "
               f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
+
+
+# ------------------------------------------------------------------------- pixel sets
+def _add_pixelsets(studies):
+    q = studies.add_parser("pixelsets", help="per-pixel sets alone on step edges (no render)",
+                           description="Step-edge MSE of one pixel's set (its first 2D "
+                           "dimension) for Mitsuba's samplers and trihex, against multijitter; "
+                           "a diagnostic trihex family relaxed on the torus (no cut-and-wrap "
+                           "seam) shows what the seam costs.")
+    q.add_argument("--spp", type=int_list, default=[4, 16, 64, 256],
+                   help="samples per pixel (default 4,16,64,256)")
+    q.add_argument("--sets", type=positive_int, default=1024,
+                   help="pixels (sets) per sampler and spp (default 1024)")
+    q.add_argument("--edges", type=positive_int, default=256,
+                   help="random step edges each set integrates (default 256)")
+    q.set_defaults(func=_run_pixelsets)
+    return q
+
+
+def _run_pixelsets(args) -> None:
+    from trihex.studies.pixelsets import METHODS, pixelset_study
+    if max(args.spp) * args.sets * args.edges > 1 << 31:
+        raise TrihexError("--spp x --sets x --edges is over 2^31 point-edge tests; "
+                          "lower --sets or --edges")
+    out = output_dir(args.out)
+    rows = pixelset_study(out, spps=args.spp, sets=args.sets, edges=args.edges,
+                          progress=not args.quiet)
+    print(f"{'spp':>5} " + " ".join(f"{m[:18]:>25}" for m in METHODS))
+    for spp in args.spp:
+        vals = {r["method"]: r for r in rows if r["spp"] == spp}
+        print(f"{spp:>5} " + " ".join(f"{vals[m]['mse']:>15.3e} ({vals[m]['vs_multijitter']:5.2f})"
+                                      for m in METHODS))
+    print(f"step-edge MSE of a pixel's set (ratio to multijitter); wrote {out / 'pixelsets.csv'}, "
+          f"{out / 'pixelsets.png'}")
 
 
 # ------------------------------------------------------------------------- light sets
