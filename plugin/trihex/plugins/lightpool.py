@@ -21,7 +21,8 @@ Everything here is numpy on the CPU; ``trihex.plugins.envmap`` uploads the resul
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+import io
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -37,6 +38,9 @@ SUPPORT_FLOOR = 1e-3
 MIN_GRID = (128, 256)
 _CACHE: dict[tuple, "LightPool"] = {}
 _CACHE_SIZE = 32
+#: Version of the pool a configuration gives (part of its disk-cache key): bump it whenever
+#: the pools change.
+POOL_VERSION = 1
 
 
 def map_luminance(rgb: np.ndarray) -> np.ndarray:
@@ -199,14 +203,55 @@ def light_pool(lum: np.ndarray, sample_count: int, sets: int, seed: int, table: 
     """The pool for luminance texels (H, W), S, Q (a power of two), seed, offset table (its
     ``table_key`` keys the cache too) and count rule; cached on the luminance's bytes."""
     lum = np.ascontiguousarray(lum, np.float64)
-    key = (hashlib.sha1(lum.tobytes()).hexdigest(), lum.shape, sample_count, sets, seed,
-           table, count, mis_compensation, table_key)
+    digest = hashlib.sha1(lum.tobytes()).hexdigest()
+    key = (digest, lum.shape, sample_count, sets, seed, table, count, mis_compensation,
+           table_key)
     if key not in _CACHE:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = _build_pool(lum, sample_count, sets, seed, table, count,
-                                  mis_compensation, plugin)
+        _CACHE[key] = _stored_pool(digest, lum, sample_count, sets, seed, table, count,
+                                   mis_compensation, plugin)
     return _CACHE[key]
+
+
+def _stored_pool(digest: str, lum: np.ndarray, sample_count: int, sets: int, seed: int,
+                 table: str, count: str, mis_compensation: bool, plugin: str) -> LightPool:
+    """The pool from the per-user disk cache (``trihex.cache``; keyed by the luminance's
+    SHA-1, the table's content and every parameter), else built and stored there: a later
+    process rendering the same map skips the build. An entry that does not read back as
+    a pool is rebuilt."""
+    from trihex.cache import cache_load, cache_store
+    from trihex.runtime.lut import lut_identity
+    table_sum, tiling_sum = lut_identity(table)
+    disk_key = {"luminance_sha1": digest, "shape": list(lum.shape),
+                "sample_count": int(sample_count), "sets": int(sets), "seed": int(seed),
+                "table_checksum": table_sum, "tiling_checksum": tiling_sum, "count": count,
+                "mis_compensation": bool(mis_compensation), "pool_version": POOL_VERSION}
+    blob = cache_load("lightpool", disk_key)
+    if blob is not None:
+        pool = _unpack(blob)
+        if pool is not None:
+            return pool
+    pool = _build_pool(lum, sample_count, sets, seed, table, count, mis_compensation, plugin)
+    cache_store("lightpool", disk_key, _pack(pool))
+    return pool
+
+
+def _pack(pool: LightPool) -> np.ndarray:
+    """A pool's arrays as one uint8 blob (an uncompressed .npz)."""
+    buf = io.BytesIO()
+    np.savez(buf, **{f.name: getattr(pool, f.name) for f in fields(LightPool)})
+    return np.frombuffer(buf.getvalue(), np.uint8)
+
+
+def _unpack(blob: np.ndarray) -> LightPool | None:
+    """The pool of a :func:`_pack` blob, or None if it is not one."""
+    try:
+        with np.load(io.BytesIO(blob.tobytes()), allow_pickle=False) as z:
+            arrays = {f.name: z[f.name] for f in fields(LightPool)}
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    return LightPool(**arrays)
 
 
 def _build_pool(lum: np.ndarray, sample_count: int, sets: int, seed: int, table: str,
