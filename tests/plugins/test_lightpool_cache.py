@@ -49,3 +49,21 @@ def test03_a_damaged_entry_is_rebuilt(cache):
     LP._CACHE.clear()
     assert _same(LP.light_pool(_lum(), 16, 64, 3, "blue"), built)
     assert LP._unpack(np.zeros(10, np.uint8)) is None
+
+
+def test04_an_updated_map_is_not_stored(cache, tmp_path, llvm):
+    """An optimisation loop updates ``data`` every step: those pools stay in the process."""
+    import drjit as dr
+    mi = llvm
+    path = str(tmp_path / "m.exr")
+    mi.Bitmap(np.repeat(_lum()[..., None], 3, axis=2).astype(np.float32)).write(path)
+    em = mi.load_dict({"type": "trihex_envmap", "filename": path, "sample_count": 8,
+                       "sets": 16})
+    assert len(list(cache.glob("lightpool-*.bin"))) == 1
+    params = mi.traverse(em)
+    params["data"] = params["data"] * 1.5 + 0.1
+    params.update()
+    assert len(list(cache.glob("lightpool-*.bin"))) == 1
+    w = em.sample_direction(dr.zeros(mi.Interaction3f, 4),
+                            mi.Point2f(dr.linspace(mi.Float, 0.1, 0.9, 4), 0.5))[1]
+    assert dr.width(w) == 4 and np.isfinite(np.array(w)).all()     # the updated pool

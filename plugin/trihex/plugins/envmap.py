@@ -182,10 +182,11 @@ def make_emitter_class(mi, dr):
             """Luminance of the inner envmap's texels (its halo columns dropped)."""
             return map_luminance(np.array(self.data, dtype=np.float64)[:, 1:-1, :3])
 
-        def _pool(self) -> LightPool:
+        def _pool(self, store: bool = True) -> LightPool:
             try:
                 return light_pool(self._luminance(), self.S, self.Q, self.seed, self.table,
-                                  self.count, self.mis_compensation, self.table_key, PLUGIN)
+                                  self.count, self.mis_compensation, self.table_key, PLUGIN,
+                                  store=store)
             except PluginError:
                 raise
             except ValueError as exc:       # TrihexError from the density or the sampler
@@ -346,7 +347,9 @@ def make_emitter_class(mi, dr):
             # the pool reads its interior columns, envmap keeps the halo
             self.to_local = self.to_world.inverse()
             if not keys or "data" in keys:
-                self._upload(self._pool())
+                # an updated map (an optimisation loop writes one per step) is not stored
+                # on disk: the cache would grow by a pool per step
+                self._upload(self._pool(store=False))
 
         def to_string(self) -> str:
             return (f"TrihexEnvmap[source='{self.source}', sample_count={self.S}, "

@@ -199,9 +199,10 @@ def warp_tables(density: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def light_pool(lum: np.ndarray, sample_count: int, sets: int, seed: int, table: str,
                count: str = "exact", mis_compensation: bool = False, table_key: float = 0.0,
-               plugin: str = "trihex_envmap") -> LightPool:
+               plugin: str = "trihex_envmap", store: bool = True) -> LightPool:
     """The pool for luminance texels (H, W), S, Q (a power of two), seed, offset table (its
-    ``table_key`` keys the cache too) and count rule; cached on the luminance's bytes."""
+    ``table_key`` keys the cache too) and count rule; cached on the luminance's bytes in the
+    process, and on disk unless ``store`` is False (a stored pool is read either way)."""
     lum = np.ascontiguousarray(lum, np.float64)
     digest = hashlib.sha1(lum.tobytes()).hexdigest()
     key = (digest, lum.shape, sample_count, sets, seed, table, count, mis_compensation,
@@ -210,12 +211,13 @@ def light_pool(lum: np.ndarray, sample_count: int, sets: int, seed: int, table: 
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
         _CACHE[key] = _stored_pool(digest, lum, sample_count, sets, seed, table, count,
-                                   mis_compensation, plugin)
+                                   mis_compensation, plugin, store)
     return _CACHE[key]
 
 
 def _stored_pool(digest: str, lum: np.ndarray, sample_count: int, sets: int, seed: int,
-                 table: str, count: str, mis_compensation: bool, plugin: str) -> LightPool:
+                 table: str, count: str, mis_compensation: bool, plugin: str,
+                 store: bool) -> LightPool:
     """The pool from the per-user disk cache (``trihex.cache``; keyed by the luminance's
     SHA-1, the table's content and every parameter), else built and stored there: a later
     process rendering the same map skips the build. An entry that does not read back as
@@ -233,7 +235,8 @@ def _stored_pool(digest: str, lum: np.ndarray, sample_count: int, sets: int, see
         if pool is not None:
             return pool
     pool = _build_pool(lum, sample_count, sets, seed, table, count, mis_compensation, plugin)
-    cache_store("lightpool", disk_key, _pack(pool))
+    if store:
+        cache_store("lightpool", disk_key, _pack(pool))
     return pool
 
 
