@@ -41,8 +41,8 @@ def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, r
 
     Uniform sampling and numpy's ``rng.random((n, 2))`` are timed interleaved, and with
     ``jit_backend`` the same sets built on that Dr.Jit backend (left there, and copied back
-    to a numpy array). Adaptive rows
-    cover ``density`` and, when it is another density, the smooth callable 0.05 + x^2 too.
+    to a numpy array). Adaptive rows cover ``density`` and, when it is another density, the
+    smooth callable 0.05 + x^2 too.
     Bank rows time building the sampler's bank (256 sets, no cache) per spp in
     ``bank_spps``; their n is the bank's point count."""
     lut = load_lut(table)
