@@ -68,22 +68,34 @@ def bilinear(values: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """envmap's interpolation of texel values (H, W) at (M, 2) lat-long points (u periodic,
     texel x centred at u = (x + 1/2) / W; v = y / (H - 1), rows align with the poles)."""
     h, w = values.shape
-    fx = uv[:, 0] * w - 0.5
-    fy = np.clip(uv[:, 1] * (h - 1), 0, h - 1)
-    x0 = np.floor(fx)
-    y0 = np.minimum(np.floor(fy), h - 2)
-    tx, ty = fx - x0, fy - y0
-    x0 = x0.astype(np.int64) % w
-    x1 = (x0 + 1) % w
-    y0 = y0.astype(np.int64)
+    x0, x1, tx = _axis_weights(uv[:, 0] * w - 0.5, w, periodic=True)
+    y0, y1, ty = _axis_weights(uv[:, 1] * (h - 1), h, periodic=False)
     top = values[y0, x0] * (1 - tx) + values[y0, x1] * tx
-    bot = values[y0 + 1, x0] * (1 - tx) + values[y0 + 1, x1] * tx
+    bot = values[y1, x0] * (1 - tx) + values[y1, x1] * tx
     return top * (1 - ty) + bot * ty
+
+
+def _axis_weights(coord: np.ndarray, size: int, periodic: bool) -> tuple[np.ndarray, ...]:
+    """``bilinear``'s weights along one axis at texel coordinates ``coord`` (any shape): the
+    lower texel index, the upper one and the upper weight."""
+    if periodic:
+        lo = np.floor(coord)
+        t = coord - lo
+        lo = lo.astype(np.int64) % size
+        return lo, (lo + 1) % size, t
+    coord = np.clip(coord, 0, size - 1)
+    lo = np.minimum(np.floor(coord), size - 2)
+    return lo.astype(np.int64), lo.astype(np.int64) + 1, coord - lo
+
+
+def polar_v(t: np.ndarray) -> np.ndarray:
+    """Equal-area t = (1 - cos theta) / 2 -> lat-long v = theta / pi."""
+    return np.arccos(np.clip(1 - 2 * t, -1, 1)) / np.pi
 
 
 def latlong(st: np.ndarray) -> np.ndarray:
     """Equal-area (s, t) = (phi / 2 pi, (1 - cos theta) / 2) -> lat-long (u, v)."""
-    return np.stack([st[:, 0], np.arccos(np.clip(1 - 2 * st[:, 1], -1, 1)) / np.pi], axis=-1)
+    return np.stack([st[:, 0], polar_v(st[:, 1])], axis=-1)
 
 
 def _span_max(values: np.ndarray, lo: np.ndarray, hi: np.ndarray, wrap: bool) -> np.ndarray:
@@ -119,19 +131,6 @@ def grid_shape(lum: np.ndarray) -> tuple[int, int]:
     return max(h, MIN_GRID[0]), max(w, MIN_GRID[1])
 
 
-def _axis_weights(coord: np.ndarray, size: int, periodic: bool) -> tuple[np.ndarray, ...]:
-    """``bilinear``'s weights along one axis at texel coordinates ``coord`` (M, k): the
-    lower texel index (M, k), the upper one and the upper weight."""
-    if periodic:
-        lo = np.floor(coord)
-        t = coord - lo
-        lo = lo.astype(np.int64) % size
-        return lo, (lo + 1) % size, t
-    coord = np.clip(coord, 0, size - 1)
-    lo = np.minimum(np.floor(coord), size - 2)
-    return lo.astype(np.int64), lo.astype(np.int64) + 1, coord - lo
-
-
 def _axis_mean(values: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: np.ndarray,
                axis: int) -> np.ndarray:
     """Mean over k sub-samples of the linear interpolation of ``values`` along ``axis`` at
@@ -151,8 +150,9 @@ def cell_density(lum: np.ndarray, supersample: int | None = None,
     midpoints), floored where the mean vanishes but the interpolant does not.
 
     The midpoints form a product grid and ``latlong`` maps s and t separately, so the mean
-    is separable: interpolated and averaged along u (columns), then along v (rows); the
-    same values as ``bilinear`` at every midpoint, summed in another order.
+    is separable: interpolated and averaged along u (columns), then along v (rows) with
+    ``bilinear``'s weights (``_axis_weights``): the same values as ``bilinear`` at every
+    midpoint, summed in another order.
     """
     h, w = lum.shape
     rows, cols = shape or grid_shape(lum)
@@ -160,7 +160,7 @@ def cell_density(lum: np.ndarray, supersample: int | None = None,
     g = (np.arange(k) + 0.5) / k
     s = (np.arange(cols)[:, None] + g[None, :]) / cols                      # (C, k)
     t = (np.arange(rows)[:, None] + g[None, :]) / rows                      # (R, k)
-    v = np.arccos(np.clip(1 - 2 * t, -1, 1)) / np.pi
+    v = polar_v(t)
     x_lo, x_hi, tx = _axis_weights(s * w - 0.5, w, periodic=True)
     y_lo, y_hi, ty = _axis_weights(v * (h - 1), h, periodic=False)
     by_col = _axis_mean(lum, x_lo, x_hi, tx, axis=1)                        # (H, C)
