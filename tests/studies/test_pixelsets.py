@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from helpers import llvm_only, run
-from trihex.studies.pixelsets import edge_mse, random_edges
+from trihex.studies.pixelsets import EDGE_SPREAD, edge_mse
+from trihex.studies.points import random_edges
 
 pytestmark = llvm_only
 
@@ -13,7 +14,7 @@ pytestmark = llvm_only
 def test01_harness_matches_closed_forms():
     """Independent points: E(est - a)^2 = a (1 - a) / N; the exact areas are the areas."""
     rng = np.random.default_rng(3)
-    nrm, off, area = random_edges(64, rng)
+    nrm, off, area = random_edges(64, rng, EDGE_SPREAD)
     grid = (np.arange(400) + 0.5) / 400
     g = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
     assert np.allclose((g @ nrm.T < off).mean(axis=0), area, atol=3e-3)

@@ -29,6 +29,15 @@ def _best_interleaved(fns, repeats: int) -> list[float]:
     return best
 
 
+def _on_jit(n: int, lut, backend: str, copy: bool = False) -> None:
+    """A uniform set built on a Dr.Jit backend, finished (and copied to numpy if ``copy``)."""
+    import drjit as dr
+    pts = sample(n, seed=1, table=lut, backend=backend)
+    if copy:
+        np.array(pts)
+    dr.sync_thread()
+
+
 def smooth(xy):
     """The smooth test density 0.05 + x^2 (its name labels the adaptive rows)."""
     return 0.05 + xy[:, 0] ** 2
@@ -56,18 +65,10 @@ def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, r
         rows.append({"mode": "uniform", "n": n, "seconds": t, "mpts_per_s": n / t / 1e6,
                      "numpy_seconds": t_np, "speed_vs_numpy": t_np / t})
     if jit_backend is not None:
-        import drjit as dr
-
-        def on_jit(n: int, copy: bool):
-            pts = sample(n, seed=1, table=lut, backend=jit_backend)
-            if copy:
-                np.array(pts)
-            dr.sync_thread()
-
-        on_jit(sizes[-1], False)                  # compile the kernel (cached afterwards)
+        _on_jit(sizes[-1], lut, jit_backend)      # compile the kernel (cached afterwards)
         for n in sizes:
-            t, t_copy, t_np = _best_interleaved([lambda: on_jit(n, False),
-                                                 lambda: on_jit(n, True),
+            t, t_copy, t_np = _best_interleaved([lambda: _on_jit(n, lut, jit_backend),
+                                                 lambda: _on_jit(n, lut, jit_backend, True),
                                                  lambda: rng.random((n, 2))], repeats)
             for mode, sec in ((f"uniform, {jit_backend} (Dr.Jit)", t),
                               (f"uniform, {jit_backend}, copied to numpy", t_copy)):
@@ -308,14 +309,8 @@ def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), 
         rows.append({"n": n, "uniform": n / t_u / 1e6, "adaptive": count[-1] / t_a / 1e6,
                      "numpy": n / t_np / 1e6})
         if jit_backend is not None:
-            import drjit as dr
-
-            def on_jit():
-                sample(n, seed=1, table=lut, backend=jit_backend)
-                dr.sync_thread()
-
-            on_jit()
-            rows[-1]["jit"] = n / _best(on_jit, repeats) / 1e6
+            _on_jit(n, lut, jit_backend)
+            rows[-1]["jit"] = n / _best(lambda: _on_jit(n, lut, jit_backend), repeats) / 1e6
     curves = [("uniform", "trihex uniform (numpy)"),
               ("adaptive", f"trihex adaptive ({dens.name})"),
               ("numpy", "numpy rng.random((N, 2))")]

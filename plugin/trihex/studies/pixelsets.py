@@ -26,7 +26,7 @@ from tqdm import tqdm  # noqa: E402
 
 from trihex.studies import render as rd  # noqa: E402
 from trihex.studies.pixel import COLORS  # noqa: E402
-from trihex.studies.points import _halfplane_area  # noqa: E402
+from trihex.studies.points import random_edges  # noqa: E402
 
 #: Mitsuba's samplers compared here (orthogonal needs a prime sample count per set).
 BUILTIN = tuple(s for s in rd.BUILTIN_SAMPLERS if s != "orthogonal")
@@ -34,16 +34,8 @@ DIAGNOSTIC = "trihex:torus-lloyd"
 METHODS = BUILTIN + ("trihex", DIAGNOSTIC)
 LLOYD_ITERATIONS = 8
 BASELINE = "multijitter"
-
-
-def random_edges(m: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(normals (m, 2), offsets (m,), exact areas (m,)) of m step edges {x : n.x < c}."""
-    ang = rng.uniform(0, 2 * np.pi, m)
-    nrm = np.stack([np.cos(ang), np.sin(ang)], -1)
-    off = nrm @ np.array([0.5, 0.5]) + rng.uniform(-0.35, 0.35, m)
-    corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
-    area = np.array([_halfplane_area(corners, nrm[i], off[i]) for i in range(m)])
-    return nrm, off, area
+#: Edge offsets lie within this distance of the pixel centre.
+EDGE_SPREAD = 0.35
 
 
 def edge_mse(points: np.ndarray, nrm: np.ndarray, off: np.ndarray, area: np.ndarray) -> float:
@@ -83,7 +75,7 @@ def pixelset_study(out: Path, spps=(4, 16, 64, 256), sets: int = 1024, edges: in
     """Step-edge MSE of every method's per-pixel sets per spp; CSV and chart."""
     mi = rd.use_variant()
     out.mkdir(parents=True, exist_ok=True)
-    nrm, off, area = random_edges(edges, np.random.default_rng([seed, 0xED6E]))
+    nrm, off, area = random_edges(edges, np.random.default_rng([seed, 0xED6E]), EDGE_SPREAD)
     rows = []
     bar = tqdm(total=len(spps) * len(methods), desc="pixel sets", disable=not progress,
                leave=False)

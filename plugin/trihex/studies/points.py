@@ -63,11 +63,7 @@ def uniform_quality(out: Path, n: int = 4096, seeds: int = 10, progress: bool = 
 # ---------------------------------------------------------------------------- integration
 def _integrands(rng: np.random.Generator, m: int) -> dict:
     """Families of 2D integrands with exact integrals over [0,1)^2: f(pts) -> (m, N)."""
-    ang = rng.uniform(0, 2 * np.pi, m)
-    nrm = np.stack([np.cos(ang), np.sin(ang)], -1)
-    off = nrm @ np.array([0.5, 0.5]) + rng.uniform(-0.3, 0.3, m)
-    corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
-    step_area = np.array([_halfplane_area(corners, nrm[i], off[i]) for i in range(m)])
+    nrm, off, step_area = random_edges(m, rng, spread=0.3)
     cen = rng.uniform(0.25, 0.75, (m, 2))
     rad = rng.uniform(0.05, 0.2, m)
     gc = rng.uniform(0.3, 0.7, (m, 2))
@@ -82,6 +78,18 @@ def _integrands(rng: np.random.Generator, m: int) -> dict:
                                          + (p[None, :, 1] - gc[:, None, 1]) ** 2) / (2 * gs[:, None] ** 2)),
                       g_int),
     }
+
+
+def random_edges(m: int, rng: np.random.Generator, spread: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(normals (m, 2), offsets (m,), exact areas (m,)) of m step edges {x : n.x < c} across
+    the unit square: uniform normal direction, offset within ``spread`` of the centre."""
+    ang = rng.uniform(0, 2 * np.pi, m)
+    nrm = np.stack([np.cos(ang), np.sin(ang)], -1)
+    off = nrm @ np.array([0.5, 0.5]) + rng.uniform(-spread, spread, m)
+    corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    area = np.array([_halfplane_area(corners, nrm[i], off[i]) for i in range(m)])
+    return nrm, off, area
 
 
 def _halfplane_area(poly: np.ndarray, nrm: np.ndarray, off: float) -> float:
