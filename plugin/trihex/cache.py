@@ -47,13 +47,16 @@ def _entry_path(root: Path, kind: str, key: dict) -> Path:
 
 
 def _crc(fh, nbytes: int) -> int:
+    """CRC-32 of the next ``nbytes`` of ``fh`` (-1 if it ends first), read into one
+    reused buffer (a fresh buffer per read costs a third more than the CRC itself)."""
+    buf = memoryview(bytearray(min(nbytes, 1 << 22)))
     crc, left = 0, nbytes
     while left > 0:
-        chunk = fh.read(min(left, 1 << 22))
-        if not chunk:
+        got = fh.readinto(buf[:min(left, len(buf))])
+        if not got:
             return -1
-        crc = zlib.crc32(chunk, crc)
-        left -= len(chunk)
+        crc = zlib.crc32(buf[:got], crc)
+        left -= got
     return crc
 
 
