@@ -141,8 +141,8 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
             kept = np.flatnonzero(keep)
             tk, sk = ti.take(kept), si.take(kept)
             column = np.clip(np.bincount(tk, minlength=m) - 1, 0, COLUMNS - 1)
-            return _in_square(pl.to_unit(kz.take(kept) + lut.lookup(part.states[f].take(tk),
-                                                                    sk, column.take(tk)),
+            return _in_square(pl.to_unit(kz.take(kept) + lut.lookup_children(part.states[f],
+                                                                             column, tk, sk),
                                          level + 1))
 
         def children(part: _Part, g: np.ndarray) -> _Part:

@@ -209,6 +209,28 @@ class Lut:
         flat += column
         return self.offsets.reshape(-1).take(flat)
 
+    def lookup_children(self, parent_key: np.ndarray, column: np.ndarray, parent: np.ndarray,
+                        slot: np.ndarray) -> np.ndarray:
+        """``lookup(parent_key[parent], slot, column[parent])``, with the per-parent part
+        of the index computed once per parent (``parent_key``, ``column`` per parent;
+        ``parent``, ``slot`` per child)."""
+        if not self._lazy:
+            return self.lookup(parent_key.take(parent), slot, column.take(parent))
+        base = self.key_of_state[parent_key] * PACKED
+        base += column * (column + 1) // 2
+        idx = base.take(parent)
+        idx += slot
+        invalid = slot > column.take(parent)
+        any_invalid = bool(invalid.any())
+        if any_invalid:
+            idx[invalid] = 0
+        pairs = self._packed_pairs().take(idx).view(np.float16).reshape(idx.shape + (2,))
+        out = np.empty(idx.shape, np.complex128)
+        np.copyto(out.view(np.float64).reshape(idx.shape + (2,)), pairs)
+        if any_invalid:
+            out[invalid] = 0.0
+        return out
+
 
 def raw_lut(tiling: Tiling) -> Lut:
     """A LUT of zero offsets: samples at the tile centroids."""
