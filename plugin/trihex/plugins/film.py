@@ -64,7 +64,6 @@ _THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Grandparents subdivided at once in the last descent step (bounds the transient memory).
 _CHUNK = 1 << 13
 _LAM = hx.LAMBDA
-_OUTSIDE = np.float32(-1e6)            # y of the slots a parent does not keep
 _FRACS = _LAM * _LAM
 _BELOW_ONE = 1.0 - 2.0 ** -24
 
@@ -367,37 +366,40 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
               w: int, h: int, spw: int, n: int, sink) -> FilmSet:
     """The selected parents' children, band of rows by band, sorted by pixel."""
     sel_i, k_b = sel
-    # the two columns in use, rotated and scaled to pixel units, x and y in float32; the
-    # slots a parent does not keep (>= its count) far outside the film
-    tab = np.stack([pos.column(max(s0 - 1, 0)), pos.column(s0)], axis=1) * a_px  # (R, 2, 36)
-    tab_x = tab.real.astype(np.float32)
-    tab_y = tab.imag.astype(np.float32)
-    tab_y[:, 0, max(s0, 0):] = _OUTSIDE
-    tab_y[:, 1, s0 + 1:] = _OUTSIDE
-    del tab
+    # per kept count k (s0, s0 + 1) its column's positions of slots < k, rotated and scaled
+    # to pixel units, times 256 (the fixed point of ``words``: a power of two, so
+    # (offset + anchor) * 256 rounds as before in float32), x and y
+    tabs = []
+    for k, c in ((s0, max(s0 - 1, 0)), (s0 + 1, s0)):
+        t = pos.column(c)[:, :k] * a_px
+        tabs.append(((t.real.astype(np.float32) * np.float32(256)),
+                     (t.imag.astype(np.float32) * np.float32(256))))
     z, ok, _ = _boundary_points(par, pos, a_px, k_b, w, h)
     bpts = z[ok]                                      # boundary parents' inside points
     k_i = s0 + sel_i.astype(np.int8)
-    keep = np.flatnonzero(k_i > 0)
-    n_int = int(k_i[keep].sum(dtype=np.int64))
+    n_int = int(k_i[k_i > 0].sum(dtype=np.int64))
     if n_int + len(bpts) != n:
         raise AssertionError(f"film set: {n_int + len(bpts)} points, expected {n}")
-    # interior parents by anchor row (their children lie within reach_px of the anchor)
-    arow = np.clip(np.floor(par.i_base.imag[keep]), -1, h).astype(np.int32)
-    order = np.argsort(arow, kind="stable")
-    arow = arow[order]
-    keep = keep[order].astype(np.int32)
-    del order
-    rows_s, kk_s = par.i_row[keep], (k_i[keep] - s0).astype(np.int8)
-    bx_s = par.i_base.real[keep].astype(np.float32)[:, None]
-    by_s = par.i_base.imag[keep].astype(np.float32)[:, None]
-    del keep
+    # interior parents per kept count, by anchor row (their children lie within reach_px of
+    # the anchor): (anchor rows, table rows, 256 x, 256 y) sorted by row
+    groups = []
+    for j in (0, 1):
+        keep = np.flatnonzero(sel_i == bool(j)) if s0 + j > 0 else np.zeros(0, np.int64)
+        arow = np.clip(np.floor(par.i_base.imag[keep]), -1, h).astype(np.int32)
+        order = np.argsort(arow, kind="stable")
+        keep = keep[order]
+        groups.append((arow[order], par.i_row[keep],
+                       (par.i_base.real[keep].astype(np.float32) * np.float32(256))[:, None],
+                       (par.i_base.imag[keep].astype(np.float32) * np.float32(256))[:, None]))
+        del keep, order, arow
     par.i_base = par.i_row = par.i_frac = par.i_u = None     # sorted copies from here on
     # boundary points in float32 and by the row their fixed point gives (as ``words``)
     b_y = bpts.imag.astype(np.float32)
     b_x = bpts.real.astype(np.float32)
     del bpts
-    b_rows = np.minimum((b_y * np.float32(256)).astype(np.int32), 256 * h - 1) >> 8
+    b_y *= np.float32(256)
+    b_x *= np.float32(256)
+    b_rows = np.minimum(b_y.astype(np.int32), 256 * h - 1) >> 8
     border = np.argsort(b_rows, kind="stable")
     b_y, b_x, b_rows = b_y[border], b_x[border], b_rows[border]
     reach_rows = int(np.ceil(reach_px)) + 1
@@ -409,20 +411,21 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     frac_all = None if sink is not None else np.empty((n, 2), np.uint8)
     ymax, xmax = np.int32(256 * h - 1), np.int32(256 * w - 1)
 
-    def words(y: np.ndarray, x: np.ndarray, y0: int, y1: int, dtype) -> np.ndarray:
-        """The points of (y, x) (float32, pixel units) in rows y0 .. y1 - 1, one word each:
-        pixel in the band (high bits), then the position in it in fixed point (y byte, x
-        byte; 1/256 pixel). Every point lies on the film (interior parents' children by
+    def words(y: np.ndarray, x: np.ndarray, y0: int, y1: int, dtype, edge: bool
+              ) -> np.ndarray:
+        """The points of (y, x) (float32, 256 x pixel units) in rows y0 .. y1 - 1, one word
+        each: pixel in the band (high bits), then the position in it in fixed point (y byte,
+        x byte; 1/256 pixel). Every point lies on the film (interior parents' children by
         their margin, boundary points by test): values past its edges are float32
-        rounding, and the truncation and the clamps put them on the edge pixels."""
-        y *= 256
-        x *= 256
+        rounding, and the truncation and the clamps put them on the edge pixels. ``edge``:
+        some points may lie outside the band's rows (they are dropped); else all lie in it."""
         fy = y.astype(np.int32)
         fx = x.astype(np.int32)
-        np.minimum(fy, ymax, out=fy)
         np.clip(fx, 0, xmax, out=fx)
-        mine = ((fy >> 8) - y0).view(np.uint32) < np.uint32(y1 - y0)
-        fy, fx = fy[mine], fx[mine]
+        if edge:
+            np.minimum(fy, ymax, out=fy)
+            mine = ((fy >> 8) - y0).view(np.uint32) < np.uint32(y1 - y0)
+            fy, fx = fy[mine], fx[mine]
         word = (((fy >> 8) - y0) * w + (fx >> 8)).astype(dtype)
         word <<= 16
         fx &= 0xFF
@@ -435,21 +438,27 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
         """(m, 2) uint8 in-pixel positions of the points of rows y0 .. y0 + band - 1,
         sorted by pixel (the words sorted by value, in one SIMD sort: a pixel's points stay
         together, ordered by position); fills their pixels' counts. The interior parents
-        near the band go through ``words`` in chunks, so only 4 bytes a point stay."""
+        near the band go through ``words`` in chunks, so only 4 bytes a point stay; those
+        whose children all lie in the band skip its row test."""
         y1 = min(h, y0 + band)
         npix = (y1 - y0) * w
         dtype = np.uint64 if npix > 1 << 16 else np.uint32
-        lo, hi = np.searchsorted(arow, np.array([y0 - reach_rows, y1 + reach_rows], np.int32))
         blo, bhi = np.searchsorted(b_rows, np.array([y0, y1], np.int32))
-        parts = [words(b_y[blo:bhi].copy(), b_x[blo:bhi].copy(), y0, y1, dtype)]
-        for c in range(lo, hi, _CHUNK_PARENTS):
-            sl = slice(c, min(c + _CHUNK_PARENTS, hi))
-            r, kk = rows_s[sl], kk_s[sl]
-            y = tab_y[r, kk]                                  # (m, 36) float32
-            y += by_s[sl]
-            x = tab_x[r, kk]
-            x += bx_s[sl]
-            parts.append(words(y.ravel(), x.ravel(), y0, y1, dtype))
+        parts = [words(b_y[blo:bhi], b_x[blo:bhi], y0, y1, dtype, True)]
+        for (arow, rows_s, bx_s, by_s), (tx, ty) in zip(groups, tabs):
+            lo, clo, chi, hi = np.searchsorted(arow, np.array(
+                [y0 - reach_rows, y0 + reach_rows, y1 - reach_rows, y1 + reach_rows],
+                np.int32))
+            chi = max(chi, clo)
+            for a, b, edge in ((lo, clo, True), (clo, chi, False), (chi, hi, True)):
+                for c in range(a, b, _CHUNK_PARENTS):
+                    sl = slice(c, min(c + _CHUNK_PARENTS, b))
+                    r = rows_s[sl]
+                    y = ty[r]                                 # (m, k) float32
+                    y += by_s[sl]
+                    x = tx[r]
+                    x += bx_s[sl]
+                    parts.append(words(y.ravel(), x.ravel(), y0, y1, dtype, edge))
         word = np.concatenate(parts)
         del parts
         word.sort()
