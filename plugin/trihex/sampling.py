@@ -28,9 +28,11 @@ def sample(n: int, seed: int | None = 0, table: str | os.PathLike | Lut | None =
     Parameter ``density``: None for uniform sampling; else a callable on (M, 2) arrays,
     an (H, W) array or an image path (EXR, PNG, .npy luminance): adaptive sampling with
     expected count n (the count itself varies).
-    Parameter ``backend``: None for a numpy array; 'llvm' or 'cuda' for the same points as
-    a Dr.Jit ``Array2f64`` of that backend (uniform sets are built there from the host's
-    decisions; adaptive sets are built with numpy and copied over).
+    Parameter ``backend``: None for a numpy array; 'llvm' or 'cuda' for a Dr.Jit
+    ``Array2f64`` of that backend: uniform sets are built there from the host's decisions
+    (the numpy path's bits); adaptive sets of an image density build their final tiles'
+    children there (the same process, the numpy path's points up to floating-point
+    rounding), those of a callable with numpy (copied over).
     """
     n = check_count(n)
     mod = None if backend is None else jit_module(backend)     # before any work
@@ -41,8 +43,11 @@ def sample(n: int, seed: int | None = 0, table: str | os.PathLike | Lut | None =
             raise TrihexError("an anisotropic table supports uniform sampling only (each "
                              "subdivision level turns the lattice frame by arg(alpha)); use an "
                              "isotropic table for adaptive sampling")
-        pts = sample_adaptive(n, dens, lut, seed)
-        return pts if mod is None else mod.Array2f64(pts[:, 0], pts[:, 1])
+        if mod is not None and dens.means is None:
+            # a callable is evaluated by numpy on the host: the numpy path, copied over
+            pts = sample_adaptive(n, dens, lut, seed)
+            return mod.Array2f64(pts[:, 0], pts[:, 1])
+        return sample_adaptive(n, dens, lut, seed, backend=backend)
     # anisotropic tables keep the lattice frame's orientation (translation stays random)
     return sample_uniform(n, lut, seed, rotation=0.0 if lut.fixed_orientation else None,
                           backend=backend)

@@ -1,4 +1,5 @@
-"""Uniform sets built on a Dr.Jit backend (trihex.runtime.jit): the numpy path's bits."""
+"""Sets built on a Dr.Jit backend (trihex.runtime.jit): uniform ones are the numpy path's bits,
+adaptive ones (image densities) its points up to floating-point rounding."""
 import numpy as np
 import pytest
 
@@ -56,3 +57,39 @@ def test03_public_api():
         sample(10, backend="vulkan")
     with pytest.raises(ValueError, match="numpy-only"):
         sample_uniform(10, load_lut("blue"), 0, entries=True, backend="llvm")
+
+
+def _matched(a: np.ndarray, b: np.ndarray, tol: float = 1e-12) -> float:
+    """Share of the points of ``a`` that ``b`` holds within ``tol`` (both sorted by x)."""
+    a, b = a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])]
+    if len(a) != len(b):
+        return 0.0
+    return float(np.mean(np.all(np.abs(a - b) <= tol, axis=1)))
+
+
+@pytest.mark.parametrize("table", ["blue", "step"])
+def test04_adaptive_on_jit_is_the_numpy_process(table):
+    """An image density's adaptive set built on the JIT side: the numpy path's points up
+    to rounding (the same count here, every point within 1e-12), on a peaky map, a map
+    with zero-density regions (no point there) and a constant one."""
+    rng = np.random.default_rng(5)
+    peaky = rng.random((48, 64)) ** 8
+    holes = np.where(rng.random((30, 40)) < 0.3, 0.0, 1.0 + rng.random((30, 40)))
+    for img in (peaky, holes, np.ones((8, 8))):
+        for n, seed in ((3000, 1), (60_000, 7)):
+            a = sample(n, seed=seed, table=table, density=img)
+            b = _np(sample(n, seed=seed, table=table, density=img, backend="llvm"))
+            assert abs(len(a) - len(b)) <= max(2, len(a) // 2000)
+            assert _matched(a, b) >= 0.999
+            cols = np.minimum((b * [img.shape[1], img.shape[0]]).astype(int),
+                              [img.shape[1] - 1, img.shape[0] - 1])
+            assert (img[cols[:, 1], cols[:, 0]] > 0).all()
+            assert b.min() >= 0 and b.max() < 1
+
+
+def test05_adaptive_kernels_need_an_image():
+    from trihex.runtime.density import as_density
+    from trihex.runtime.jit import AdaptiveKernels
+    with pytest.raises(ValueError, match="image density"):
+        AdaptiveKernels("llvm", load_lut("blue"), as_density(lambda xy: xy[:, 0]),
+                        np.zeros(37, complex))

@@ -136,8 +136,9 @@ def add_bench(sub) -> None:
     p.add_argument("--table", default=None, help="offset table (default blue)")
     p.add_argument("--density", default=None, help="density image for the adaptive rows")
     p.add_argument("--backend", default="llvm", choices=("llvm", "cuda", "none"),
-                   help="Dr.Jit backend of the 'uniform, BACKEND' rows: the same sets built "
-                        "there (default llvm; none: numpy only)")
+                   help="Dr.Jit backend of the 'uniform, BACKEND' rows (the same sets built "
+                        "there) and of the image density's 'adaptive (...), BACKEND' rows "
+                        "(default llvm; none: numpy only)")
     p.add_argument("--csv", default=None, help="also write the rows as CSV")
     p.add_argument("--tables", default=None,
                    help="also time uniform sampling (n = 1e6, best of 5, interleaved) with each "

@@ -72,8 +72,12 @@ def _positive(pts: np.ndarray, density: Density) -> np.ndarray:
 
 
 def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
-                    max_level: int = MAX_LEVEL) -> np.ndarray:
+                    max_level: int = MAX_LEVEL, backend: str | None = None):
     """Points in [0,1)^2 with density proportional to ``density`` and expected count n.
+
+    With ``backend`` ('llvm', 'cuda') the final tiles' children are built on that Dr.Jit
+    backend and the points come back as its ``Array2f64`` (``trihex.runtime.jit.
+    AdaptiveKernels``: the same process; the host keeps the descent and the bounds).
 
     A level's tiles are kept in parts (the children of one block of the level above, never
     concatenated); each part is worked on by one thread from its tile bounds to its final
@@ -95,6 +99,10 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                    np.zeros(1, np.int8))]
     child_pos = rules.child_position.reshape(-1)                            # (T * 37,)
     ranks = np.arange(_LAM, dtype=np.int8)
+    kernels = None
+    if backend is not None:
+        from trihex.runtime.jit import AdaptiveKernels
+        kernels = AdaptiveKernels(backend, lut, density, child_pos)
     out = []
     for level in range(max_level + 1):
         if not parts:
@@ -106,17 +114,21 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
 
         def split(part: _Part) -> tuple:
             """One max-pyramid bound per tile (its limit region plus a child box) decides
-            refinement: (part, the final tiles' candidate children in chunks, the other
-            tiles' children in parts)."""
+            refinement: (part, the bounds, the final tiles, the other tiles' children in
+            parts)."""
             pu = pl.to_unit(hx.to_complex(part.anchors) + rules.centroid[part.types], level)
             cmax = (rho_scale * area) * density.box_max(_unit_xy(pu), reach_l)
             final = (cmax <= COLUMNS) | (level == max_level)
             f_all = np.flatnonzero(final & (cmax > 0))
-            cands = [candidates(part, cmax, f_all[b:b + CHUNK])
-                     for b in range(0, len(f_all), CHUNK)]
             go = np.flatnonzero(~final)
             kids = [children(part, go[b:b + KID_CHUNK]) for b in range(0, len(go), KID_CHUNK)]
-            return part, cands, kids
+            return part, cmax, f_all, kids
+
+        def split_candidates(part: _Part) -> tuple:
+            """(part, the final tiles' candidate children in chunks, the children parts)."""
+            part, cmax, f_all, kids = split(part)
+            return part, [candidates(part, cmax, f_all[b:b + CHUNK])
+                          for b in range(0, len(f_all), CHUNK)], kids
 
         def candidates(part: _Part, cmax: np.ndarray, idx: np.ndarray) -> tuple:
             """Children of the final tiles idx that can be kept (child i only if
@@ -155,9 +167,16 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                          np.repeat(part.slot[g], _LAM).take(alive),
                          np.tile(ranks, len(g)).take(alive))
 
+        if kernels is not None:
+            done = map_items(split, parts)
+            pts = _final_tiles_on_jit(kernels, done, lut, pl, level, rho_scale * area, half)
+            if pts is not None:
+                out.append(pts)
+            parts = _merged([k for *_, kids in done for k in kids])
+            continue
         if density.thread_safe:
             def whole(part: _Part) -> tuple:
-                part, cands, kids = split(part)
+                part, cands, kids = split_candidates(part)
                 return [_positive(kept_points(part, c, density.box_mean(c[-1], half)), density)
                         for c in cands], kids
 
@@ -165,7 +184,7 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
         else:
             # a user's callable runs on the calling thread only, beside the threaded steps
             done = pipeline(parts, [
-                (split, True),
+                (split_candidates, True),
                 (lambda r: (r[0], [(c, density.box_mean(c[-1], half)) for c in r[1]], r[2]),
                  False),
                 (lambda r: ([kept_points(r[0], c, mean) for c, mean in r[1]], r[2]), True),
@@ -173,7 +192,31 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
         for pts, _ in done:
             out.extend(pts)
         parts = _merged([k for _, kids in done for k in kids])
+    if kernels is not None:
+        import drjit as dr
+        m = kernels.m
+        if not out:
+            return m.Array2f64(m.Float64(), m.Float64())
+        return m.Array2f64(dr.concat([x for x, _ in out]), dr.concat([y for _, y in out]))
     return concatenate(out) if out else np.zeros((0, 2))
+
+
+def _final_tiles_on_jit(kernels, done: list, lut: Lut, pl, level: int, rho_factor: float,
+                        half: float):
+    """The kept children of a level's final tiles (all parts at once) on the JIT side, or
+    None when the level has none."""
+    sel = [(part, cmax, f) for part, cmax, f, _ in done if len(f)]
+    if not sel:
+        return None
+    anchor = np.concatenate([np.multiply(hx.to_complex(p.anchors[f]), hx.ALPHA_C)
+                             for p, _, f in sel])
+    types = np.concatenate([p.types[f] for p, _, f in sel])
+    key = lut.key_of_state[np.concatenate([p.states[f] for p, _, f in sel])]
+    frac = np.concatenate([p.slot[f] / _LAM + p.pslot[f] / _LAM ** 2 for p, _, f in sel])
+    need = np.concatenate([np.minimum(np.ceil(c[f]), _LAM) for _, c, f in sel])
+    return kernels.level_points(anchor, types, key, frac, need,
+                                pl.scale * hx.ALPHA_C ** (pl.level - level - 1), pl.shift,
+                                rho_factor, half)
 
 
 class _Part(NamedTuple):

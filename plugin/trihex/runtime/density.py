@@ -97,6 +97,15 @@ class Density:
     exact_bound: bool = False              # box_max is a true upper bound (images)
     thread_safe: bool = True               # evaluate/box_mean may run on several threads
     #                                        (box_max always may: a pyramid lookup)
+    means: tuple | None = None             # an image's mean pyramid (level 0: the image),
+    #                                        for kernels that read it themselves
+
+
+def mean_level(half: float, w: int, h: int, top: int) -> int:
+    """The mean-pyramid level whose pixel matches a box of half-size ``half`` over a W x H
+    image with levels 0 .. top (what ``box_mean`` reads)."""
+    span = 2 * half * max(w, h)                              # box size in level-0 pixels
+    return int(np.clip(np.floor(np.log2(max(span, 1.0))), 0, top))
 
 
 def _pyramids(img: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -130,8 +139,7 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
         return flat.take(row)
 
     def box_mean(xy: np.ndarray, half: float) -> np.ndarray:
-        span = 2 * half * max(w, h)                          # box size in level-0 pixels
-        m = int(np.clip(np.floor(np.log2(max(span, 1.0))), 0, top))
+        m = mean_level(half, w, h, top)
         lev = means[m]
         lh, lw = lev.shape
         # floor(x W / 2^m) as one multiply (xy in [0, 1): the clip only guards rounding)
@@ -162,7 +170,8 @@ def from_image(img: np.ndarray, name: str = "image") -> Density:
                           out=out)
 
     return Density(evaluate=evaluate, mean=float(img.mean()), name=name, box_max=box_max,
-                   box_mean=box_mean, positive=bool(img.min() > 0), exact_bound=True)
+                   box_mean=box_mean, positive=bool(img.min() > 0), exact_bound=True,
+                   means=tuple(means))
 
 
 def from_callable(fn: Callable[[np.ndarray], np.ndarray], grid: int = 1024) -> Density:

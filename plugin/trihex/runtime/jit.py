@@ -73,3 +73,131 @@ def kept_points(backend: str, table: np.ndarray, entry: np.ndarray, base: np.nda
     out = m.Array2f64(x, y)
     dr.eval(out)
     return out
+
+
+class AdaptiveKernels:
+    """The final tiles' children of adaptive sampling on a Dr.Jit backend (the per-child
+    work of ``trihex.runtime.adaptive``; the descent and the tiles' refinement bounds stay
+    on the host).
+
+    One lane per candidate child (slot < the tile's bound count, as the numpy path's
+    ``candidates``), for an image density (its mean pyramid on the JIT side). Per level,
+    three kernels: the box mean of each candidate's footprint, its keep decision and the
+    kept count per tile; the offset from the count's column and the in-square and non-zero
+    density tests; the kept points' positions, compacted in (tile, slot) order, the numpy
+    path's order. The
+    arithmetic is the numpy path's, term by term, but numpy's SIMD loops may round a
+    complex product differently (fused multiply-adds): a point can move by rounding, and a
+    candidate on a pyramid cell's edge can change its keep decision, so the sets are the
+    same process, not always the same bits.
+    """
+
+    def __init__(self, backend: str, lut, density, child_pos: np.ndarray):
+        import drjit as dr
+        self.dr, self.m = dr, jit_module(backend)
+        m = self.m
+        cp = np.ascontiguousarray(child_pos).view(np.float64).reshape(-1, 2)
+        self.cpx, self.cpy = m.Float64(cp[:, 0].copy()), m.Float64(cp[:, 1].copy())
+        self.packed = lut._lazy
+        if self.packed:                      # (K, 666, 2) float16 entries slot <= column
+            p = np.asarray(lut.packed)
+            self.offx = m.Float16(np.ascontiguousarray(p[..., 0]).ravel())
+            self.offy = m.Float16(np.ascontiguousarray(p[..., 1]).ravel())
+        else:                                # (K, 37, 36) complex
+            o = np.ascontiguousarray(lut.offsets).reshape(-1)
+            self.offx, self.offy = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
+        if density.means is None:
+            raise ValueError("AdaptiveKernels needs an image density (its mean pyramid)")
+        self.density = density
+        self.means = [m.Float64(np.ascontiguousarray(a).ravel()) for a in density.means]
+        self.shapes = [a.shape for a in density.means]
+
+    def _mean(self, ux, uy, half: float, active):
+        """Box means of the footprints at unit positions (ux, uy) (in [0, 1)), from the
+        image's mean pyramid as ``Density.box_mean`` reads it."""
+        from trihex.runtime.density import mean_level
+        dr, m = self.dr, self.m
+        h, w = self.shapes[0]
+        lv = mean_level(half, w, h, len(self.means) - 1)
+        lh, lw = self.shapes[lv]
+        col = dr.minimum(m.UInt32(ux * (w / 2 ** lv)), lw - 1)
+        row = dr.minimum(m.UInt32(uy * (h / 2 ** lv)), lh - 1)
+        return dr.gather(m.Float64, self.means[lv], row * lw + col, active)
+
+    def level_points(self, anchor: np.ndarray, types: np.ndarray, key: np.ndarray,
+                     frac: np.ndarray, need: np.ndarray, to_unit: complex, shift: complex,
+                     rho_factor: float, half: float):
+        """(x, y) Float64 of the kept children of M final tiles: ``anchor`` (M,) complex
+        alpha * anchor (level+1 units), ``types``, ``key`` (offset rows), ``frac`` (dither
+        key of the tile), ``need`` (candidate count, <= 37); ``to_unit`` and ``shift`` map
+        level+1 positions to the unit square; ``rho_factor`` turns a box mean into an
+        expected child count; ``half`` is the child footprint's half-size."""
+        dr, m = self.dr, self.m
+        lam, cols = 37, 36
+        anc = np.ascontiguousarray(anchor).view(np.float64).reshape(-1, 2)
+        ax, ay = m.Float64(anc[:, 0].copy()), m.Float64(anc[:, 1].copy())
+        tp = m.UInt32(types.astype(np.uint32))
+        kb = m.UInt32(key.astype(np.uint32))
+        fr = m.Float64(np.ascontiguousarray(frac, np.float64))
+        # Python floats: a numpy scalar on the left would turn a Dr.Jit product into numpy
+        cr, ci = float(np.real(to_unit)), float(np.imag(to_unit))
+        sr, si = float(np.real(shift)), float(np.imag(shift))
+        rho_factor = float(rho_factor)
+        below = float(np.nextafter(1.0, 0.0))
+
+        need = need.astype(np.int64)                          # candidates per tile
+        first = np.zeros(len(need) + 1, np.int64)
+        np.cumsum(need, out=first[1:])
+        tile = m.UInt32(np.repeat(np.arange(len(need), dtype=np.uint32), need))
+        start = m.UInt32(first[:-1].astype(np.uint32))
+
+        def child(lane):
+            t = dr.gather(m.UInt32, tile, lane)
+            s = lane - dr.gather(m.UInt32, start, t)
+            at = dr.gather(m.UInt32, tp, t) * lam + s
+            kx = dr.gather(m.Float64, ax, t) + dr.gather(m.Float64, self.cpx, at)
+            ky = dr.gather(m.Float64, ay, t) + dr.gather(m.Float64, self.cpy, at)
+            return t, s, kx, ky
+
+        def unit(x, y):
+            return cr * x - ci * y + sr, cr * y + ci * x + si
+
+        lanes = dr.arange(m.UInt32, int(first[-1]))
+        t, s, kx, ky = child(lanes)
+        ux, uy = unit(kx, ky)
+        ux, uy = dr.clip(ux, 0.0, below), dr.clip(uy, 0.0, below)
+        mean = self._mean(ux, uy, half, True)
+        rho = rho_factor * mean
+        keep = m.Float64(s) + dr.gather(m.Float64, fr, t) < dr.minimum(rho, cols)
+        count = dr.zeros(m.UInt32, len(need))
+        dr.scatter_add(count, m.UInt32(keep), t)
+        dr.eval(keep, count)
+
+        def point(t, s, kx, ky, active):
+            """The position of a kept child: its offset read in the column of its tile's
+            kept count (none for a slot past the column, as ``Lut.lookup``)."""
+            col = m.UInt32(dr.clip(m.Int32(dr.gather(m.UInt32, count, t)) - 1, 0, cols - 1))
+            ok = active & (s <= col)
+            if self.packed:
+                at = dr.gather(m.UInt32, kb, t) * (cols * (cols + 1) // 2) + \
+                    col * (col + 1) // 2 + s
+            else:
+                at = (dr.gather(m.UInt32, kb, t) * lam + s) * cols + col
+            ox = dr.select(ok, m.Float64(dr.gather(type(self.offx), self.offx, at, ok)), 0.0)
+            oy = dr.select(ok, m.Float64(dr.gather(type(self.offy), self.offy, at, ok)), 0.0)
+            return unit(kx + ox, ky + oy)
+
+        # the offsets and the in-square (and non-zero density) test
+        px, py = point(t, s, kx, ky, keep)
+        inside = keep & (px >= 0) & (px < 1) & (py >= 0) & (py < 1)
+        if not self.density.positive:                       # zero-density pixels: none
+            h, w = self.shapes[0]
+            c0 = dr.minimum(m.UInt32(px * w), w - 1)
+            r0 = dr.minimum(m.UInt32(py * h), h - 1)
+            inside &= dr.gather(m.Float64, self.means[0], r0 * w + c0, inside) > 0
+        sel = dr.compress(inside)
+        # the kept points, recomputed on the compacted lanes
+        t, s, kx, ky = child(sel)
+        px, py = point(t, s, kx, ky, True)
+        dr.eval(px, py)
+        return px, py

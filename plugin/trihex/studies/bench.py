@@ -86,6 +86,20 @@ def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, r
             rows.append({"mode": f"adaptive ({dens.name})", "n": n, "seconds": t,
                          "mpts_per_s": count[-1] / t / 1e6, "numpy_seconds": np.nan,
                          "speed_vs_numpy": np.nan})
+        if jit_backend is not None and dens.means is not None:    # images: kernels
+            import drjit as dr
+
+            def on_jit(n: int) -> int:
+                k = dr.width(sample(n, seed=1, table=lut, density=dens, backend=jit_backend))
+                dr.sync_thread()
+                return k
+            on_jit(10 ** 4)
+            for n in sizes[-2:]:
+                count = []
+                t = _best(lambda: count.append(on_jit(n)), repeats)
+                rows.append({"mode": f"adaptive ({dens.name}), {jit_backend} (Dr.Jit)",
+                             "n": n, "seconds": t, "mpts_per_s": count[-1] / t / 1e6,
+                             "numpy_seconds": np.nan, "speed_vs_numpy": np.nan})
     if bank_spps:
         from trihex.runtime.bank import build_bank
         for spp in bank_spps:
@@ -127,9 +141,10 @@ def print_table_rows(rows: list[dict]) -> None:
 
 
 def print_rows(rows: list[dict]) -> None:
-    print(f"{'mode':<34} {'n':>9} {'seconds':>9} {'M pts/s':>8} {'numpy s':>9} {'ratio':>7}")
+    w = max([34] + [len(r["mode"]) for r in rows])
+    print(f"{'mode':<{w}} {'n':>9} {'seconds':>9} {'M pts/s':>8} {'numpy s':>9} {'ratio':>7}")
     for r in rows:
-        print(f"{r['mode']:<34} {r['n']:>9} {r['seconds']:>9.4f} {r['mpts_per_s']:>8.2f} "
+        print(f"{r['mode']:<{w}} {r['n']:>9} {r['seconds']:>9.4f} {r['mpts_per_s']:>8.2f} "
               f"{r['numpy_seconds']:>9.4f} {r['speed_vs_numpy']:>7.2f}")
 
 
