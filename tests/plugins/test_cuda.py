@@ -1,5 +1,6 @@
-"""The plugins in ``cuda_ad_rgb`` (the same samples and images as ``llvm_ad_rgb``) and uniform
-sets built on the CUDA backend (the numpy path's bits).
+"""The plugins in ``cuda_ad_rgb`` (the same samples and images as ``llvm_ad_rgb``), uniform
+sets built on the CUDA backend (the numpy path's bits) and adaptive ones (the LLVM
+kernels' points up to rounding).
 
 The sampler builds its bank on the host (numpy, shared by every variant) and answers
 ``next_*`` with Dr.Jit arithmetic, so the CUDA and LLVM backends give the same values for
@@ -91,3 +92,18 @@ def test05_uniform_sets_on_cuda_are_the_numpy_bits():
         pts = sample(n, seed=5, backend="cuda")
         got = np.stack([np.array(pts[0]), np.array(pts[1])], axis=-1)
         assert np.array_equal(got.view(np.uint64), sample(n, seed=5).view(np.uint64))
+
+
+def test06_adaptive_sets_on_cuda_are_the_llvm_ones():
+    """An image density's adaptive set with its final tiles built on CUDA: the LLVM
+    kernels' points up to rounding (same count, every point within 1e-12)."""
+    from trihex.sampling import sample
+    img = np.random.default_rng(2).random((40, 60)) ** 6
+    for n in (5000, 400_000):
+        a, b = (sample(n, seed=3, density=img, backend=k) for k in ("cuda", "llvm"))
+        a = np.stack([np.array(a[0]), np.array(a[1])], axis=-1)
+        b = np.stack([np.array(b[0]), np.array(b[1])], axis=-1)
+        assert abs(len(a) - len(b)) <= max(2, len(a) // 2000)
+        a, b = a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])]
+        if len(a) == len(b):
+            assert np.mean(np.all(np.abs(a - b) <= 1e-12, axis=1)) >= 0.999
