@@ -426,12 +426,18 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
             np.minimum(fy, ymax, out=fy)
             mine = ((fy >> 8) - y0).view(np.uint32) < np.uint32(y1 - y0)
             fy, fx = fy[mine], fx[mine]
-        word = (((fy >> 8) - y0) * w + (fx >> 8)).astype(dtype)
+        # in place where it can be (each temporary costs as much as the arithmetic)
+        word = np.right_shift(fy, 8)
+        word -= y0
+        word *= w
+        word += np.right_shift(fx, 8)                 # the pixel in the band
+        word = word.view(np.uint32) if dtype == np.uint32 else word.astype(dtype)
         word <<= 16
-        fx &= 0xFF
-        fy &= 0xFF
-        fx |= fy << 8
-        word |= fx.astype(dtype)
+        np.bitwise_and(fy, 0xFF, out=fy)
+        fy <<= 8
+        np.bitwise_and(fx, 0xFF, out=fx)
+        fx |= fy
+        word |= fx.view(np.uint32) if dtype == np.uint32 else fx.astype(dtype)
         return word
 
     def one_band(y0: int) -> np.ndarray:
