@@ -193,17 +193,7 @@ class Lut:
             idx = self.key_of_state[parent_key] * PACKED
             idx += column * (column + 1) // 2
             idx += slot
-            invalid = slot > column
-            any_invalid = bool(invalid.any())
-            if any_invalid:
-                idx[invalid] = 0
-            # one 4-byte gather per entry (its float16 pair), cast into the complex output
-            pairs = self._packed_pairs().take(idx).view(np.float16).reshape(idx.shape + (2,))
-            out = np.empty(idx.shape, np.complex128)
-            np.copyto(out.view(np.float64).reshape(idx.shape + (2,)), pairs)
-            if any_invalid:
-                out[invalid] = 0.0
-            return out
+            return self._from_packed(idx, slot > column)
         flat = self.key_of_state[parent_key] * (37 * COLUMNS)
         flat += slot * COLUMNS
         flat += column
@@ -220,7 +210,11 @@ class Lut:
         base += column * (column + 1) // 2
         idx = base.take(parent)
         idx += slot
-        invalid = slot > column.take(parent)
+        return self._from_packed(idx, slot > column.take(parent))
+
+    def _from_packed(self, idx: np.ndarray, invalid: np.ndarray) -> np.ndarray:
+        """Complex offsets of packed entries ``idx`` (0 where ``invalid``: a slot past the
+        column): one 4-byte gather per entry (its float16 pair), cast into the output."""
         any_invalid = bool(invalid.any())
         if any_invalid:
             idx[invalid] = 0
