@@ -380,18 +380,20 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     n_int = int(k_i[k_i > 0].sum(dtype=np.int64))
     if n_int + len(bpts) != n:
         raise AssertionError(f"film set: {n_int + len(bpts)} points, expected {n}")
-    # interior parents per kept count, by anchor row (their children lie within reach_px of
-    # the anchor): (anchor rows, table rows, 256 x, 256 y) sorted by row
+    # interior parents per kept count, by anchor y (their children lie within reach_px of
+    # the anchor): (table rows, 256 x, 256 y) sorted by y. The words come out sorted by
+    # value, so the parents' order (an unstable sort's ties included) does not show.
     groups = []
     for j in (0, 1):
         keep = np.flatnonzero(sel_i == bool(j)) if s0 + j > 0 else np.zeros(0, np.int64)
-        arow = np.clip(np.floor(par.i_base.imag[keep]), -1, h).astype(np.int32)
-        order = np.argsort(arow, kind="stable")
+        ay = par.i_base.imag[keep].astype(np.float32)
+        ay *= np.float32(256)
+        order = np.argsort(ay)
         keep = keep[order]
-        groups.append((arow[order], par.i_row[keep],
+        groups.append((par.i_row[keep],
                        (par.i_base.real[keep].astype(np.float32) * np.float32(256))[:, None],
-                       (par.i_base.imag[keep].astype(np.float32) * np.float32(256))[:, None]))
-        del keep, order, arow
+                       ay[order][:, None]))
+        del keep, order, ay
     par.i_base = par.i_row = par.i_frac = par.i_u = None     # sorted copies from here on
     # boundary points in float32 and by the row their fixed point gives (as ``words``)
     b_y = bpts.imag.astype(np.float32)
@@ -402,7 +404,11 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     b_rows = np.minimum(b_y.astype(np.int32), 256 * h - 1) >> 8
     border = np.argsort(b_rows, kind="stable")
     b_y, b_x, b_rows = b_y[border], b_x[border], b_rows[border]
-    reach_rows = int(np.ceil(reach_px)) + 1
+    # a parent whose anchor lies within ``margin`` of a band's edge may have children on
+    # both sides (1/64 pixel more than its reach: four fixed-point steps against float32
+    # rounding); the others' children all lie in the band of their anchor
+    margin = reach_px + 1.0 / 64
+    reach_rows = int(np.ceil(margin)) + 1
     # bands of at most 2^16 pixels (32-bit sort words) and about BAND_POINTS points, and
     # two a thread when that leaves them four margins tall (the rows scanned twice)
     band = max(1, min(h, (1 << 16) // w, BAND_POINTS // (w * spw),
@@ -451,18 +457,17 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
         dtype = np.uint64 if npix > 1 << 16 else np.uint32
         blo, bhi = np.searchsorted(b_rows, np.array([y0, y1], np.int32))
         parts = [words(b_y[blo:bhi], b_x[blo:bhi], y0, y1, dtype, True)]
-        for (arow, rows_s, bx_s, by_s), (tx, ty) in zip(groups, tabs):
-            lo, clo, chi, hi = np.searchsorted(arow, np.array(
-                [y0 - reach_rows, y0 + reach_rows, y1 - reach_rows, y1 + reach_rows],
-                np.int32))
+        for (rows_s, bx_s, by_s), (tx, ty) in zip(groups, tabs):
+            lo, clo, chi, hi = np.searchsorted(by_s[:, 0], np.array(
+                [y0 - margin, y0 + margin, y1 - margin, y1 + margin], np.float32) * 256)
             chi = max(chi, clo)
             for a, b, edge in ((lo, clo, True), (clo, chi, False), (chi, hi, True)):
                 for c in range(a, b, _CHUNK_PARENTS):
                     sl = slice(c, min(c + _CHUNK_PARENTS, b))
                     r = rows_s[sl]
-                    y = ty[r]                                 # (m, k) float32
+                    y = ty.take(r, axis=0)                    # (m, k) float32
                     y += by_s[sl]
-                    x = tx[r]
+                    x = tx.take(r, axis=0)
                     x += bx_s[sl]
                     parts.append(words(y.ravel(), x.ravel(), y0, y1, dtype, edge))
         word = np.concatenate(parts)
