@@ -151,11 +151,14 @@ def _parents(lut: Lut, pl: Placement, rows_of, reach_px: float, w: int, h: int, 
     lev_p = pl.level - 1                                        # parents' level
     for lev in range(1, lev_p):                                 # down to the grandparents
         tiles = _subdivide(rules, pl, trans, tiles, lev, wx, wy)[0]
-    out = {k: [] for k in ("ib", "ir", "if", "iu", "bb", "br", "bf", "bu")}
     a_px = pl.scale * side
     shift_px = pl.shift * side
     n_gp = len(tiles[1])
-    for start in range(0, max(n_gp, 1), _CHUNK):
+    tie_seed = int(rng.integers(0, 1 << 62))          # per chunk: [tie_seed, chunk index]
+
+    def chunk_parents(start: int) -> tuple:
+        """The parents of grandparents start .. start + _CHUNK - 1: (interior, boundary)
+        (anchor, row, dither key, tie-break) tuples."""
         chunk = tuple(t[start:start + _CHUNK] for t in tiles)
         if lev_p >= 1:
             (anchors, types, states, slot), pslot = _subdivide(rules, pl, trans, chunk,
@@ -166,19 +169,24 @@ def _parents(lut: Lut, pl: Placement, rows_of, reach_px: float, w: int, h: int, 
         base = a_px * hx.to_complex(hx.mul_alpha(anchors)) + shift_px
         rows = rows_of(states, types)
         frac = (slot * _LAM + pslot).astype(np.uint16)
-        tie = rng.integers(0, 1 << 32, len(types), dtype=np.uint64).astype(np.uint32)
+        tie = np.random.default_rng([tie_seed, start]).integers(
+            0, 1 << 32, len(types), dtype=np.uint64).astype(np.uint32)
         x, y = base.real, base.imag
         interior = (x > reach_px) & (x < w - reach_px) & (y > reach_px) & (y < h - reach_px)
         near = ((x > -reach_px) & (x < w + reach_px) & (y > -reach_px) & (y < h + reach_px))
         boundary = near & ~interior
-        out["ib"].append(base[interior].astype(np.complex64))
-        out["ir"].append(rows[interior].astype(np.int32))
-        out["if"].append(frac[interior])
-        out["iu"].append(tie[interior])
-        out["bb"].append(base[boundary])
-        out["br"].append(rows[boundary].astype(np.int64))
-        out["bf"].append(frac[boundary])
-        out["bu"].append(tie[boundary])
+        return (base[interior].astype(np.complex64), rows[interior].astype(np.int32),
+                frac[interior], tie[interior],
+                base[boundary], rows[boundary].astype(np.int64), frac[boundary],
+                tie[boundary])
+
+    starts = range(0, max(n_gp, 1), _CHUNK)
+    if len(starts) > 1:                                # numpy releases the GIL
+        with ThreadPoolExecutor(max_workers=_THREADS) as pool:
+            chunks = list(pool.map(chunk_parents, starts))
+    else:
+        chunks = [chunk_parents(0)]
+    out = dict(zip(("ib", "ir", "if", "iu", "bb", "br", "bf", "bu"), zip(*chunks)))
     cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
     return _Parents(cat["ib"], cat["ir"], cat["if"], cat["iu"],
                     cat["bb"], cat["br"], cat["bf"], cat["bu"])
