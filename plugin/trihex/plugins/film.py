@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trihex.memory import trim_heap
 from trihex.runtime import hexlattice as hx
 from trihex.runtime.lut import COLUMNS, Lut
 from trihex.runtime.tiling import TILE_REACH, Placement, place
@@ -58,7 +59,7 @@ ROOT_LEVELS = 1
 #: Points per band of rows in the final assembly (its sort words: 4 bytes a point).
 BAND_POINTS = 1 << 21
 #: Interior parents turned into words at once within a band (bounds the float transients).
-_CHUNK_PARENTS = 1 << 14
+_CHUNK_PARENTS = 1 << 12
 #: Threads assembling bands (numpy releases the GIL in the per-point work).
 _THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Grandparents subdivided at once in the last descent step (bounds the transient memory).
@@ -74,9 +75,10 @@ class FilmSet:
 
     ``start`` (W H + 1,) uint32: pixel q holds points start[q] .. start[q+1] - 1;
     ``hint`` (W H,) uint32: the pixel holding point P spw (lane pixel P's first lane);
-    ``frac`` (N, 2) uint8: each point's position in its pixel in 1/256 (the sampler adds a
-    uniform jitter within the 1/256 cell, so the quantization moves no density), or None
-    when the points went to a ``sink`` (see :func:`film_set`)."""
+    ``frac`` (N, 2) uint8: each point's position in its pixel in 1/256, x then y (the
+    sampler adds a uniform jitter within the 1/256 cell, so the quantization moves no
+    density); ``words`` the same bytes as ceil(N / 2) uint32 (point 2k in the low half of
+    word k, a zero pad after an odd N), 64-byte aligned."""
     width: int
     height: int
     spw: int
@@ -84,6 +86,7 @@ class FilmSet:
     start: np.ndarray
     hint: np.ndarray
     frac: np.ndarray | None = None
+    words: np.ndarray | None = None
 
     def counts(self) -> np.ndarray:
         return np.diff(self.start.astype(np.int64))
@@ -326,12 +329,9 @@ def _positions(lut: Lut, rules) -> _Positions:
 
 
 # --------------------------------------------------------------------------------- main
-def film_set(width: int, height: int, spw: int, seed, lut: Lut, sink=None) -> FilmSet:
+def film_set(width: int, height: int, spw: int, seed, lut: Lut) -> FilmSet:
     """The film set of ``width * height * spw`` points for ``seed`` (an int or a sequence
-    of ints for ``numpy.random.SeedSequence``); see the module docs. The points come out
-    in bands of rows: with ``sink`` given, ``sink(first_lane, frac)`` receives each band's
-    (m, 2) uint8 in-pixel positions in lane order (and ``FilmSet.frac`` is None); else
-    they are collected in ``FilmSet.frac``."""
+    of ints for ``numpy.random.SeedSequence``); see the module docs."""
     w, h = int(width), int(height)
     n = w * h * int(spw)
     if n < 1 or n >= 1 << 32:
@@ -363,15 +363,16 @@ def film_set(width: int, height: int, spw: int, seed, lut: Lut, sink=None) -> Fi
                                           rng), reach_px
             res = _select(par, pos, a_px, s0, n, w, h)
             if isinstance(res, tuple):
-                return _assemble(par, pos, a_px, par_reach, s0, res, w, h, int(spw), n,
-                                 sink)
+                # the columns in use are cached: the table's pages are not read again
+                lut.release_pages()
+                return _assemble(par, pos, a_px, par_reach, s0, res, w, h, int(spw), n)
             s0 += -1 if res == "low" else 1
         target *= 1.25                                        # as the runtime: denser
     raise RuntimeError(f"could not place {n} film points")
 
 
 def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0: int, sel,
-              w: int, h: int, spw: int, n: int, sink) -> FilmSet:
+              w: int, h: int, spw: int, n: int) -> FilmSet:
     """The selected parents' children, band of rows by band, sorted by pixel."""
     sel_i, k_b = sel
     # per kept count k (s0, s0 + 1) its column's positions of slots < k, rotated and scaled
@@ -422,7 +423,13 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     band = max(1, min(h, (1 << 16) // w, BAND_POINTS // (w * spw),
                       max(4 * reach_rows, -(-h // (2 * _THREADS)))))
     counts = np.zeros(w * h, np.uint32)
-    frac_all = None if sink is not None else np.empty((n, 2), np.uint8)
+    # the output, two points a 32-bit word, allocated once the descent's memory is handed
+    # back (its peak and the output's do not add up)
+    trim_heap()
+    words_all = _aligned_words((n + 1) // 2)
+    words_all[-1] = 0                                    # the pad of an odd count
+    frac_all = words_all.view(np.uint8)[:2 * n].reshape(n, 2)
+    frac_u16 = frac_all.view("<u2").reshape(-1)        # a point's (x, y) bytes as one value
     ymax, xmax = np.int32(256 * h - 1), np.int32(256 * w - 1)
 
     def words(y: np.ndarray, x: np.ndarray, y0: int, y1: int, dtype, edge: bool
@@ -455,8 +462,8 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
         return word
 
     def one_band(y0: int) -> np.ndarray:
-        """(m, 2) uint8 in-pixel positions of the points of rows y0 .. y0 + band - 1,
-        sorted by pixel (the words sorted by value, in one SIMD sort: a pixel's points stay
+        """The sort words of the points of rows y0 .. y0 + band - 1 (their low 16 bits: the
+        in-pixel position), sorted by value in one SIMD sort (a pixel's points stay
         together, ordered by position); fills their pixels' counts. The interior parents
         near the band go through ``words`` in chunks, so only 4 bytes a point stay; those
         whose children all lie in the band skip its row test."""
@@ -483,7 +490,7 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
         word.sort()
         first = np.searchsorted(word, np.arange(npix, dtype=dtype) << 16)
         counts[y0 * w:y1 * w] = np.diff(np.append(first, len(word)))
-        return word.astype("<u2").view(np.uint8).reshape(-1, 2)
+        return word
 
     lanes = 0
     starts = list(range(0, h, band))
@@ -494,10 +501,8 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
             pending[i] = None
             if i + _THREADS < len(starts):
                 pending.append(pool.submit(one_band, starts[i + _THREADS]))
-            if sink is not None:
-                sink(lanes, frac)
-            else:
-                frac_all[lanes:lanes + len(frac)] = frac
+            # the words' low 16 bits (the position) straight into the output
+            np.copyto(frac_u16[lanes:lanes + len(frac)], frac, casting="unsafe")
             lanes += len(frac)
     if lanes != n:
         raise AssertionError(f"film set: {lanes} points in the bands, expected {n}")
@@ -507,4 +512,13 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     hint = np.searchsorted(start[1:], np.arange(w * h, dtype=np.uint32) * np.uint32(spw),
                            side="right").astype(np.uint32)
     return FilmSet(width=w, height=h, spw=spw, count=n, start=start, hint=hint,
-                   frac=frac_all)
+                   frac=frac_all, words=words_all)
+
+
+def _aligned_words(count: int) -> np.ndarray:
+    """An uninitialized (count,) uint32 array at a 64-byte aligned address: the sampler's
+    JIT array reads it in place, and the alignment Dr.Jit finds is part of its kernel (an
+    unaligned buffer would recompile it)."""
+    raw = np.empty(4 * count + 64, np.uint8)
+    skip = (-raw.ctypes.data) % 64
+    return raw[skip:skip + 4 * count].view(np.uint32)

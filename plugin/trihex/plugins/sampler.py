@@ -396,33 +396,17 @@ def make_sampler_class(mi, dr):
 
         # -- film mode -----------------------------------------------------------------
         def _make_film_set(self) -> None:
-            """This pass's film set (a fresh one per render seed and pass), uploaded band by
-            band as 2 bytes a lane, the banks of the per-pixel sets its pixel counts need,
-            and every lane's film offset, pixel, rank and count (module docs, Film mode)."""
+            """This pass's film set (a fresh one per render seed and pass) as 2 bytes a lane,
+            the banks of the per-pixel sets its pixel counts need, and every lane's film
+            offset, pixel, rank and count (module docs, Film mode)."""
             from trihex.runtime.lut import load_lut
             from trihex.plugins.film import film_set
             w, h = self.film
             n = w * h * self.spw
-            words = dr.zeros(mi.UInt32, (n + 1) // 2)
-            carry = [np.zeros((0, 2), np.uint8), 0]       # pending lanes, first word
-
-            def sink(first_lane, frac, final=False):
-                buf = np.concatenate([carry[0], frac]) if len(carry[0]) else frac
-                m = len(buf) - (len(buf) % 2 if not final else 0)
-                if final and m % 2:
-                    buf, m = np.concatenate([buf, np.zeros((1, 2), np.uint8)]), m + 1
-                if m:
-                    chunk = _aligned(np.ascontiguousarray(buf[:m]).reshape(-1).view(np.uint32))
-                    at = self._opaque(carry[1])        # no literal: the kernel is reused
-                    dr.scatter(words, mi.UInt32(chunk), dr.arange(mi.UInt32, len(chunk)) + at)
-                    dr.eval(words)
-                    carry[1] += len(chunk)
-                carry[0] = buf[m:]
-
             fs = film_set(w, h, self.spw, [self.base_seed, self._render_seed, self._pass,
-                                           0xF11A], self._table_call(load_lut, self.table),
-                          sink=sink)
-            sink(n, np.zeros((0, 2), np.uint8), final=True)
+                                           0xF11A], self._table_call(load_lut, self.table))
+            words = mi.UInt32(fs.words)        # read in place (LLVM; CUDA copies it)
+            fs.frac = fs.words = None
             counts = fs.counts()
             lo, hi = int(counts.min()), int(counts.max())
             self._fs = fs
@@ -680,16 +664,6 @@ def film_bank(bank: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
     perm = np.argsort(rng.random((sets, n)), axis=1).astype(np.uint32)
     points = np.take_along_axis(bank, order[..., None], axis=1)
     return np.ascontiguousarray(points.reshape(-1)), perm.reshape(-1)
-
-
-def _aligned(a: np.ndarray) -> np.ndarray:
-    """A 64-byte aligned copy of the 1D array ``a`` (Dr.Jit reads numpy memory in place,
-    and the alignment it finds is part of the kernel: unaligned uploads recompile)."""
-    raw = np.empty(a.nbytes + 64, np.uint8)
-    skip = (-raw.ctypes.data) % 64
-    out = raw[skip:skip + a.nbytes].view(a.dtype)
-    out[:] = a
-    return out
 
 
 #: Why film mode falls back to the per-pixel sets for a render (module docs, Film mode).
