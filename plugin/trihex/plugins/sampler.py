@@ -116,7 +116,8 @@ stationary blue-noise set.
   pixel from the hint with a short symbolic loop, and the film offset, pixel, rank, count and
   bank offset are computed once per lane (attributes that the integrators' loops carry as
   state); a later dimension costs what it costs in pixel mode, less its permutation. The set
-  is built in numpy on the host (about 30 ns a point) in bands of rows.
+  is built in numpy on the host in bands of rows, on a few threads (some 17 ns of CPU a
+  point), into one buffer that the JIT array reads in place.
 * **Box filter**: Mitsuba credits every sample to its lane's own pixel, so film positions
   outside it would bias the image; film mode then falls back to the per-pixel sets for that
   render with a warning (``str()`` shows ``mode='film (per-pixel: box filter)'``), as it
