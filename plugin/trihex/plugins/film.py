@@ -22,14 +22,19 @@ enough, offsets read in the column of its kept count), with three changes:
   sorted order jumps over N (a boundary parent whose extra child moves others across the
   edge) the next items are taken greedily; the last resorts (tiny films) are the runtime's:
   another s0, or a denser placement.
-* **Compact, in bands.** Parents are kept in about 20 bytes each (anchor, LUT row, key);
-  their children are built band of rows by band (at most ``BAND_POINTS`` points at a time,
-  on a few threads), as one 32-bit word a point (pixel in the band, then the position),
-  sorted by value (a pixel's points come ordered by position), and leave as 2 bytes a point: the
+* **Compact, in bands.** Parents are kept in about 20 bytes each (anchor, LUT row, key;
+  the last descent step runs on a few threads, each block of grandparents with its own
+  tie-break stream); their children are built band of rows by band (at most
+  ``BAND_POINTS`` points at a time, on the threads), as one 32-bit word a point (pixel in
+  the band, then the position), sorted by value (a pixel's points come ordered by
+  position), and leave as 2 bytes a point into one aligned output (``FilmSet.words``): the
   position inside its pixel in 1/256 (the sampler adds a uniform jitter inside the 1/256
   cell, so the quantization moves no density); ``start`` (the first point of every pixel)
-  and ``hint`` (the pixel of every lane pixel's first lane) locate them. The LUT is read
-  column by column (``Lut.packed``), never as the full 36 x 36 position table.
+  and ``hint`` (the pixel of every lane pixel's first lane) locate them. Parents are sorted
+  by their anchor's y, so only those within their reach of a band's edge test their
+  children's rows. The LUT is read column by column (``Lut.packed``), never as the full
+  36 x 36 position table; its pages and the descent's freed heap are handed back before
+  the output is allocated.
 
 Unbiasedness: every lane's film position is a point of the set and every point is some
 lane's, so the image sees exactly this point process (with any filter but the box, the
