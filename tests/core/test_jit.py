@@ -87,6 +87,20 @@ def test04_adaptive_on_jit_is_the_numpy_process(table):
             assert b.min() >= 0 and b.max() < 1
 
 
+def test04b_adaptive_on_jit_tiny_and_empty():
+    """A set of a few points, and one with none (n = 1 on a single lit pixel of 64^2):
+    the numpy path's counts, an empty Array2f64 for none."""
+    import drjit as dr
+    one = np.zeros((64, 64))
+    one[10, 20] = 1.0
+    for n, img in ((1, one), (3, one), (1, np.ones((1, 1))), (50, np.ones((3, 700)))):
+        a = sample(n, seed=2, density=img)
+        b = sample(n, seed=2, density=img, backend="llvm")
+        assert dr.width(b) == len(a)
+        if len(a):
+            assert _matched(a, _np(b)) == 1.0
+
+
 def test05_adaptive_kernels_need_an_image():
     from trihex.runtime.density import as_density
     from trihex.runtime.jit import AdaptiveKernels

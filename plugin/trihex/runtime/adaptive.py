@@ -204,7 +204,7 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
 def _final_tiles_on_jit(kernels, done: list, lut: Lut, pl, level: int, rho_factor: float,
                         half: float):
     """The kept children of a level's final tiles (all parts at once) on the JIT side, or
-    None when the level has none."""
+    None when the level keeps none."""
     sel = [(part, cmax, f) for part, cmax, f, _ in done if len(f)]
     if not sel:
         return None

@@ -127,11 +127,12 @@ class AdaptiveKernels:
     def level_points(self, anchor: np.ndarray, types: np.ndarray, key: np.ndarray,
                      frac: np.ndarray, need: np.ndarray, to_unit: complex, shift: complex,
                      rho_factor: float, half: float):
-        """(x, y) Float64 of the kept children of M final tiles: ``anchor`` (M,) complex
-        alpha * anchor (level+1 units), ``types``, ``key`` (offset rows), ``frac`` (dither
-        key of the tile), ``need`` (candidate count, <= 37); ``to_unit`` and ``shift`` map
-        level+1 positions to the unit square; ``rho_factor`` turns a box mean into an
-        expected child count; ``half`` is the child footprint's half-size."""
+        """(x, y) Float64 of the kept children of M final tiles (None if none is kept):
+        ``anchor`` (M,) complex alpha * anchor (level+1 units), ``types``, ``key`` (offset
+        rows), ``frac`` (dither key of the tile), ``need`` (candidate count, <= 37);
+        ``to_unit`` and ``shift`` map level+1 positions to the unit square; ``rho_factor``
+        turns a box mean into an expected child count; ``half`` is the child footprint's
+        half-size."""
         dr, m = self.dr, self.m
         lam, cols = 37, 36
         anc = np.ascontiguousarray(anchor).view(np.float64).reshape(-1, 2)
@@ -196,6 +197,8 @@ class AdaptiveKernels:
             r0 = dr.minimum(m.UInt32(py * h), h - 1)
             inside &= dr.gather(m.Float64, self.means[0], r0 * w + c0, inside) > 0
         sel = dr.compress(inside)
+        if dr.width(sel) == 0:
+            return None
         # the kept points, recomputed on the compacted lanes
         t, s, kx, ky = child(sel)
         px, py = point(t, s, kx, ky, True)
