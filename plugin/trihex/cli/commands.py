@@ -215,10 +215,11 @@ def run_bench(args) -> None:
         chart = check_output(args.chart)
         rows = bench.throughput_chart(chart, density=args.density, jit_backend=backend)
         print(f"{'N':>9} {'uniform M/s':>12} {'adaptive M/s':>13} {'numpy M/s':>10} "
-              f"{'uniform x numpy':>16} {'Dr.Jit M/s':>11}")
+              f"{'uniform x numpy':>16} {'Dr.Jit M/s':>11} {'Dr.Jit adaptive':>16}")
         for r in rows:
             print(f"{r['n']:>9} {r['uniform']:>12.2f} {r['adaptive']:>13.2f} {r['numpy']:>10.1f} "
-                  f"{r['uniform'] / r['numpy']:>16.3f} {r.get('jit', np.nan):>11.2f}")
+                  f"{r['uniform'] / r['numpy']:>16.3f} {r.get('jit', np.nan):>11.2f} "
+                  f"{r.get('jit_adaptive', np.nan):>16.2f}")
         print(f"wrote {chart}")
     if args.process or args.process_film:
         where = dict(scene=args.process_scene, res=args.process_size, pairs=args.pairs)

@@ -305,8 +305,8 @@ def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), 
                      density=None, repeats: int = 3, jit_backend: str | None = None
                      ) -> list[dict]:
     """M points/s against N for uniform and adaptive sampling (and numpy's white noise, in
-    the same run; with ``jit_backend`` uniform sets built on it too), plotted to ``path``;
-    returns the rows."""
+    the same run; with ``jit_backend`` uniform sets built on it too, and adaptive ones when
+    the density is an image), plotted to ``path``; returns the rows."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -326,11 +326,22 @@ def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), 
         if jit_backend is not None:
             _on_jit(n, lut, jit_backend)
             rows[-1]["jit"] = n / _best(lambda: _on_jit(n, lut, jit_backend), repeats) / 1e6
+        if jit_backend is not None and dens.means is not None:
+            import drjit as dr
+
+            def adaptive_on_jit():
+                count.append(dr.width(sample(n, seed=1, table=lut, density=dens,
+                                             backend=jit_backend)))
+                dr.sync_thread()
+            adaptive_on_jit()
+            rows[-1]["jit_adaptive"] = count[-1] / _best(adaptive_on_jit, repeats) / 1e6
     curves = [("uniform", "trihex uniform (numpy)"),
               ("adaptive", f"trihex adaptive ({dens.name})"),
               ("numpy", "numpy rng.random((N, 2))")]
     if jit_backend is not None:
         curves.insert(1, ("jit", f"trihex uniform (Dr.Jit {jit_backend}, left there)"))
+    if "jit_adaptive" in rows[0]:
+        curves.insert(3, ("jit_adaptive", f"trihex adaptive (Dr.Jit {jit_backend})"))
     fig, ax = plt.subplots(figsize=(6, 4))
     for key, label in curves:
         ax.loglog([r["n"] for r in rows], [r[key] for r in rows], "o-", label=label)
