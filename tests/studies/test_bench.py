@@ -1,4 +1,4 @@
-"""``trihex bench`` pieces: whole-process peak memory is the child's own; the Dr.Jit rows."""
+"""``trihex bench`` pieces: whole-process peak memory is the child's own; the Dr.Jit rows and chart."""
 import numpy as np
 
 from helpers import llvm_only
@@ -24,3 +24,19 @@ def test02_rows_include_the_jit_backend():
     assert modes.count("uniform, llvm (Dr.Jit)") == 2
     assert modes.count("uniform, llvm, copied to numpy") == 2
     assert all(r["seconds"] > 0 for r in rows if r["mode"].startswith("uniform,"))
+
+
+@llvm_only
+def test03_adaptive_jit_rows_and_chart(tmp_path):
+    """An image density adds the adaptive rows and chart curve of the Dr.Jit backend (a
+    callable does not: its values come from the host)."""
+    img = np.random.default_rng(0).random((16, 24)) + 0.1
+    rows = bench.run_bench(sizes=(1000, 20000), repeats=1, bank_spps=(), jit_backend="llvm",
+                           density=img)
+    jit_rows = [r for r in rows if r["mode"].startswith("adaptive (density array), llvm")]
+    assert len(jit_rows) == 2 and all(r["mpts_per_s"] > 0 for r in jit_rows)
+    assert not any(r["mode"].startswith("adaptive (smooth), llvm") for r in rows)
+    out = tmp_path / "tp.png"
+    chart = bench.throughput_chart(out, sizes=(1000, 5000), density=img, repeats=1,
+                                   jit_backend="llvm")
+    assert out.stat().st_size > 0 and all(r["jit_adaptive"] > 0 for r in chart)
