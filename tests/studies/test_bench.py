@@ -1,4 +1,4 @@
-"""``trihex bench`` pieces: whole-process peak memory is the child's own; the Dr.Jit rows and chart."""
+"""``trihex bench`` pieces: whole-process peak memory is the child's own; Dr.Jit rows, chart."""
 import numpy as np
 
 from helpers import llvm_only
