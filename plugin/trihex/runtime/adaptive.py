@@ -168,11 +168,11 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
                          np.tile(ranks, len(g)).take(alive))
 
         if kernels is not None:
-            done = map_items(split, parts)
-            pts = _final_tiles_on_jit(kernels, done, lut, pl, level, rho_scale * area, half)
+            done = map_items(lambda part: _with_final_tiles(split(part), lut), parts)
+            pts = _final_tiles_on_jit(kernels, done, pl, level, rho_scale * area, half)
             if pts is not None:
                 out.append(pts)
-            parts = _merged([k for *_, kids in done for k in kids])
+            parts = _merged([k for _, kids in done for k in kids])
             continue
         if density.thread_safe:
             def whole(part: _Part) -> tuple:
@@ -201,20 +201,25 @@ def sample_adaptive(n: float, density: Density, lut: Lut, seed: int | None = 0,
     return concatenate(out) if out else np.zeros((0, 2))
 
 
-def _final_tiles_on_jit(kernels, done: list, lut: Lut, pl, level: int, rho_factor: float,
+def _with_final_tiles(split: tuple, lut: Lut) -> tuple:
+    """A part's split with its final tiles' data for the kernels (on the part's thread):
+    (alpha * anchor, types, offset rows, dither keys, candidate counts) or None."""
+    part, cmax, f, kids = split
+    if not len(f):
+        return None, kids
+    return (np.multiply(hx.to_complex(part.anchors[f]), hx.ALPHA_C), part.types[f],
+            lut.key_of_state[part.states[f]], part.slot[f] / _LAM + part.pslot[f] / _LAM ** 2,
+            np.minimum(np.ceil(cmax[f]), _LAM)), kids
+
+
+def _final_tiles_on_jit(kernels, done: list, pl, level: int, rho_factor: float,
                         half: float):
     """The kept children of a level's final tiles (all parts at once) on the JIT side, or
     None when the level keeps none."""
-    sel = [(part, cmax, f) for part, cmax, f, _ in done if len(f)]
-    if not sel:
+    tiles = [t for t, _ in done if t is not None]
+    if not tiles:
         return None
-    anchor = np.concatenate([np.multiply(hx.to_complex(p.anchors[f]), hx.ALPHA_C)
-                             for p, _, f in sel])
-    types = np.concatenate([p.types[f] for p, _, f in sel])
-    key = lut.key_of_state[np.concatenate([p.states[f] for p, _, f in sel])]
-    frac = np.concatenate([p.slot[f] / _LAM + p.pslot[f] / _LAM ** 2 for p, _, f in sel])
-    need = np.concatenate([np.minimum(np.ceil(c[f]), _LAM) for _, c, f in sel])
-    return kernels.level_points(anchor, types, key, frac, need,
+    return kernels.level_points(*(np.concatenate(a) for a in zip(*tiles)),
                                 pl.scale * hx.ALPHA_C ** (pl.level - level - 1), pl.shift,
                                 rho_factor, half)
 

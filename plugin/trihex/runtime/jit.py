@@ -83,7 +83,7 @@ class AdaptiveKernels:
     One lane per candidate child (slot < the tile's bound count, as the numpy path's
     ``candidates``), for an image density (its mean pyramid on the JIT side). Per level,
     three kernels: the box mean of each candidate's footprint, its keep decision and the
-    kept count per tile; the offset from the count's column and the in-square and non-zero
+    kept count per tile (a prefix sum); the offset from the count's column and the in-square and non-zero
     density tests; the kept points' positions, compacted in (tile, slot) order, the numpy
     path's order. The
     arithmetic is the numpy path's, term by term, but numpy's SIMD loops may round a
@@ -170,9 +170,14 @@ class AdaptiveKernels:
         mean = self._mean(ux, uy, half, True)
         rho = rho_factor * mean
         keep = m.Float64(s) + dr.gather(m.Float64, fr, t) < dr.minimum(rho, cols)
-        count = dr.zeros(m.UInt32, len(need))
-        dr.scatter_add(count, m.UInt32(keep), t)
-        dr.eval(keep, count)
+        # kept count per tile from a prefix sum over the lanes (a tile's lanes are
+        # contiguous; an atomic add per lane was 3x slower)
+        kept = dr.cumsum(m.UInt32(keep))
+        dr.eval(keep, kept)
+        last = m.UInt32((first[1:] - 1).astype(np.uint32))
+        count = dr.gather(m.UInt32, kept, last) - \
+            dr.gather(m.UInt32, kept, start - 1, start > 0)
+        dr.eval(count)
 
         def point(t, s, kx, ky, active):
             """The position of a kept child: its offset read in the column of its tile's
