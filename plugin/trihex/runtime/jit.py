@@ -83,16 +83,17 @@ class AdaptiveKernels:
     One lane per candidate child (slot < the tile's bound count, as the numpy path's
     ``candidates``), for an image density (its mean pyramid on the JIT side). Per level,
     three kernels: the box mean of each candidate's footprint, its keep decision and the
-    kept count per tile (a prefix sum); the offset from the count's column and the in-square and non-zero
-    density tests; the kept points' positions, compacted in (tile, slot) order, the numpy
-    path's order. The
-    arithmetic is the numpy path's, term by term, but numpy's SIMD loops may round a
-    complex product differently (fused multiply-adds): a point can move by rounding, and a
-    candidate on a pyramid cell's edge can change its keep decision, so the sets are the
-    same process, not always the same bits.
+    kept count per tile (a prefix sum); the offset from the count's column and the
+    in-square and non-zero density tests; the kept points' positions, compacted in (tile,
+    slot) order, the numpy path's order. The arithmetic is the numpy path's, term by term,
+    but numpy's SIMD loops may round a complex product differently (fused multiply-adds): a
+    point can move by rounding, and a candidate on a pyramid cell's edge can change its
+    keep decision, so the sets are the same process, not always the same bits.
     """
 
     def __init__(self, backend: str, lut, density, child_pos: np.ndarray):
+        if density.means is None:
+            raise ValueError("AdaptiveKernels needs an image density (its mean pyramid)")
         import drjit as dr
         self.dr, self.m = dr, jit_module(backend)
         m = self.m
@@ -106,8 +107,6 @@ class AdaptiveKernels:
         else:                                # (K, 37, 36) complex
             o = np.ascontiguousarray(lut.offsets).reshape(-1)
             self.offx, self.offy = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
-        if density.means is None:
-            raise ValueError("AdaptiveKernels needs an image density (its mean pyramid)")
         self.density = density
         self.means = [m.Float64(np.ascontiguousarray(a).ravel()) for a in density.means]
         self.shapes = [a.shape for a in density.means]
