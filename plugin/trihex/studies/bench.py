@@ -29,13 +29,15 @@ def _best_interleaved(fns, repeats: int) -> list[float]:
     return best
 
 
-def _on_jit(n: int, lut, backend: str, copy: bool = False) -> None:
-    """A uniform set built on a Dr.Jit backend, finished (and copied to numpy if ``copy``)."""
+def _on_jit(n: int, lut, backend: str, copy: bool = False, density=None) -> int:
+    """A set (uniform, or adaptive with ``density``) built on a Dr.Jit backend, finished
+    (and copied to numpy if ``copy``); its point count."""
     import drjit as dr
-    pts = sample(n, seed=1, table=lut, backend=backend)
+    pts = sample(n, seed=1, table=lut, density=density, backend=backend)
     if copy:
         np.array(pts)
     dr.sync_thread()
+    return dr.width(pts)
 
 
 def smooth(xy):
@@ -87,16 +89,11 @@ def run_bench(sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), table=None, r
                          "mpts_per_s": count[-1] / t / 1e6, "numpy_seconds": np.nan,
                          "speed_vs_numpy": np.nan})
         if jit_backend is not None and dens.means is not None:    # images: kernels
-            import drjit as dr
-
-            def on_jit(n: int) -> int:
-                k = dr.width(sample(n, seed=1, table=lut, density=dens, backend=jit_backend))
-                dr.sync_thread()
-                return k
-            on_jit(10 ** 4)
+            _on_jit(10 ** 4, lut, jit_backend, density=dens)
             for n in sizes[-2:]:
                 count = []
-                t = _best(lambda: count.append(on_jit(n)), repeats)
+                t = _best(lambda: count.append(_on_jit(n, lut, jit_backend, density=dens)),
+                          repeats)
                 rows.append({"mode": f"adaptive ({dens.name}), {jit_backend} (Dr.Jit)",
                              "n": n, "seconds": t, "mpts_per_s": count[-1] / t / 1e6,
                              "numpy_seconds": np.nan, "speed_vs_numpy": np.nan})
@@ -327,14 +324,9 @@ def throughput_chart(path, sizes=(10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6, 10 ** 7), 
             _on_jit(n, lut, jit_backend)
             rows[-1]["jit"] = n / _best(lambda: _on_jit(n, lut, jit_backend), repeats) / 1e6
         if jit_backend is not None and dens.means is not None:
-            import drjit as dr
-
-            def adaptive_on_jit():
-                count.append(dr.width(sample(n, seed=1, table=lut, density=dens,
-                                             backend=jit_backend)))
-                dr.sync_thread()
-            adaptive_on_jit()
-            rows[-1]["jit_adaptive"] = count[-1] / _best(adaptive_on_jit, repeats) / 1e6
+            count.append(_on_jit(n, lut, jit_backend, density=dens))
+            t_j = _best(lambda: _on_jit(n, lut, jit_backend, density=dens), repeats)
+            rows[-1]["jit_adaptive"] = count[-1] / t_j / 1e6
     curves = [("uniform", "trihex uniform (numpy)"),
               ("adaptive", f"trihex adaptive ({dens.name})"),
               ("numpy", "numpy rng.random((N, 2))")]
