@@ -97,16 +97,19 @@ class AdaptiveKernels:
         import drjit as dr
         self.dr, self.m = dr, jit_module(backend)
         m = self.m
-        cp = np.ascontiguousarray(child_pos).view(np.float64).reshape(-1, 2)
-        self.cpx, self.cpy = m.Float64(cp[:, 0].copy()), m.Float64(cp[:, 1].copy())
         self.packed = lut._lazy
-        if self.packed:                      # (K, 666, 2) float16 entries slot <= column
-            p = np.asarray(lut.packed)
-            self.offx = m.Float16(np.ascontiguousarray(p[..., 0]).ravel())
-            self.offy = m.Float16(np.ascontiguousarray(p[..., 1]).ravel())
-        else:                                # (K, 37, 36) complex
-            o = np.ascontiguousarray(lut.offsets).reshape(-1)
-            self.offx, self.offy = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
+        cache = lut.__dict__.setdefault("_jit_cache", {})    # the table's arrays, per backend
+        if backend not in cache:
+            cp = np.ascontiguousarray(child_pos).view(np.float64).reshape(-1, 2)
+            if self.packed:                  # (K, 666, 2) float16 entries slot <= column
+                p = np.asarray(lut.packed)
+                off = (m.Float16(np.ascontiguousarray(p[..., 0]).ravel()),
+                       m.Float16(np.ascontiguousarray(p[..., 1]).ravel()))
+            else:                            # (K, 37, 36) complex
+                o = np.ascontiguousarray(lut.offsets).reshape(-1)
+                off = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
+            cache[backend] = (m.Float64(cp[:, 0].copy()), m.Float64(cp[:, 1].copy())) + off
+        self.cpx, self.cpy, self.offx, self.offy = cache[backend]
         self.density = density
         self.means = [m.Float64(np.ascontiguousarray(a).ravel()) for a in density.means]
         self.shapes = [a.shape for a in density.means]
