@@ -2,13 +2,15 @@
 
 Each case is (argv, fragment of the message); ``{d}`` is a folder of bad inputs, ``{o}`` the
 case's own (empty) working and output folder. The cases run in parallel once per module;
-each must fail fast (CPU time). A bug (any other exception) must keep its traceback.
+each must fail before any real work: no render, point set, bank or table build, and a bounded
+peak of allocated memory (``workmeter.py``; a bound on work, not on time, so a loaded machine
+cannot fail it). A bug (any other exception) must keep its traceback.
 """
 from __future__ import annotations
 
 import argparse
 import os
-import resource
+import json
 import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -29,7 +31,8 @@ from trihex.tablefile import load_table, save_table
 
 OVER = str(2 ** 28 + 1)
 NAMES = "available tables: " + ", ".join(table_names())
-FAST_S = 3.0                    # CPU seconds a case may take to fail
+MAX_BYTES = 256 << 20           # peak allocated memory of a failing case (a table is ~100 MB)
+METER = Path(__file__).with_name("workmeter.py")
 
 CASES = [
     # sample
@@ -164,28 +167,27 @@ def _files(folder: Path) -> set[Path]:
     return {p for p in folder.rglob("*") if p.is_file()}
 
 
-def _run_case(index: int, d: str, o: str) -> tuple[subprocess.CompletedProcess, float]:
-    """Run one case in folder ``o``; returns its result and the CPU seconds it used.
-
-    Called in a worker process, so the children's rusage is this one command's alone and
-    the time does not depend on the machine's load.
-    """
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    res = run(*[a.format(d=d, o=o) for a in CASES[index][0]], cwd=o)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return res, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+def _run_case(index: int, d: str, o: str, log: str) -> tuple[subprocess.CompletedProcess, dict]:
+    """Run one case in folder ``o``; returns its result and the work it did (workmeter.py),
+    written to ``log`` outside the case's folder."""
+    argv = [a.format(d=d, o=o) for a in CASES[index][0]]
+    res = subprocess.run([sys.executable, str(METER), *argv], capture_output=True, text=True,
+                         cwd=o, env={**os.environ, "TRIHEX_WORKMETER": log})
+    return res, json.loads(Path(log).read_text())
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    """Every case run once, in parallel: ({index: (result, CPU seconds, folder)}, inputs)."""
+    """Every case run once, in parallel: ({index: (result, work, folder)}, inputs)."""
     d = tmp_path_factory.mktemp("inputs")
     _make_inputs(d)
     before = _files(d)
     folders = [tmp_path_factory.mktemp(f"case{i:02d}") for i in range(len(CASES))]
+    logs = tmp_path_factory.mktemp("work")
     with ProcessPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        runs = pool.map(_run_case, range(len(CASES)), [str(d)] * len(CASES), map(str, folders))
-        out = {i: (res, cpu, folders[i]) for i, (res, cpu) in enumerate(runs)}
+        runs = pool.map(_run_case, range(len(CASES)), [str(d)] * len(CASES), map(str, folders),
+                        [str(logs / f"{i}.json") for i in range(len(CASES))])
+        out = {i: (res, work, folders[i]) for i, (res, work) in enumerate(runs)}
     assert _files(d) == before, "a failed command wrote into the inputs folder"
     return out, d
 
@@ -193,11 +195,12 @@ def results(tmp_path_factory):
 @pytest.mark.parametrize("index", range(len(CASES)), ids=_ids())
 def test01_bad_input_is_one_line_and_leaves_nothing(results, index):
     out, d = results
-    res, cpu, folder = out[index]
+    res, work, folder = out[index]
     one_line_error(res)
     assert CASES[index][1].format(d=d) in res.stderr, res.stderr
     assert not _files(folder), f"left behind: {sorted(_files(folder))}"
-    assert cpu < FAST_S, f"took {cpu:.1f} CPU seconds"
+    assert not work["calls"], f"did work before failing: {work['calls']}"
+    assert work["peak_bytes"] < MAX_BYTES, f"allocated {work['peak_bytes'] / 2**20:.0f} MiB"
 
 
 def test02_enough_cases_over_every_command():
