@@ -3,7 +3,7 @@
 Each case is (argv, fragment of the message); ``{d}`` is a folder of bad inputs, ``{o}`` the
 case's own (empty) working and output folder. The cases run in parallel once per module;
 each must fail before any real work: no render, point set, bank or table build, and a bounded
-peak of allocated memory (``workmeter.py``; a bound on work, not on time, so a loaded machine
+peak resident memory (``workmeter.py``; a bound on work, not on time, so a loaded machine
 cannot fail it). A bug (any other exception) must keep its traceback.
 """
 from __future__ import annotations
@@ -26,15 +26,42 @@ from helpers import one_line_error, run
 from trihex.cli import args, commands, study
 from trihex.cli.main import main
 from trihex.errors import TrihexError
-from trihex.resources import resolve_table, table_names
+from trihex.resources import resolve_table, scenes_dir, table_names
 from trihex.tablefile import load_table, save_table
 
 OVER = str(2 ** 28 + 1)
 NAMES = "available tables: " + ", ".join(table_names())
-MAX_BYTES = 256 << 20           # peak allocated memory of a failing case (a table is ~100 MB)
+MAX_BYTES = 1 << 30             # peak resident memory of a failing case (Mitsuba: ~200 MB)
 METER = Path(__file__).with_name("workmeter.py")
 
 CASES = [
+    # render
+    (["render", "{d}/none.xml"], "scene file {d}/none.xml not found"),
+    (["render", "{d}/adir"], "is a directory; give a Mitsuba .xml file"),
+    (["render", "{d}/broken.xml"], "cannot parse scene"),
+    (["render", "{d}/notscene.xml"], "is not a Mitsuba scene"),
+    (["render", "{d}/ok.xml", "--spp", "0"], "must be a positive integer, got 0"),
+    (["render", "{d}/ok.xml", "--spp", "2000000"], "--spp must be in [1, 1048576]"),
+    (["render", "{d}/nosensor.xml"], "has no sensor"),
+    (["render", "{d}/two.xml"], "has 2 sensors (0, 1 (id 'b')); choose one with --sensor"),
+    (["render", "{d}/two.xml", "--sensor", "c"], "none is 'c'"),
+    (["render", "{d}/ok.xml", "--sampler", "bogus"], "unknown sampler 'bogus'"),
+    (["render", "{d}/ok.xml", "-o", "{o}/no/x.exr"], "does not exist"),
+    (["render", "{d}/ok.xml", "-o", "{d}/adir"], "must be an .exr file"),
+    (["render", "{d}/ok.xml", "-o", "{o}/x.png"], "must be an .exr file"),
+    (["render", "{d}/ok.xml", "-D", "spp"], "-D expects name=value, got 'spp'"),
+    (["render", "{d}/ok.xml", "-D", "nosuch=1"], "has no $nosuch parameter"),
+    (["render", "{d}/ok.xml", "-D", "spp=abc", "-o", "{o}/x.exr"],
+     'could not parse integer value "abc"'),
+    (["render", "{d}/badplugin.xml", "-o", "{o}/x.exr"], 'Plugin "nosuchshape" not found'),
+    (["render", "{d}/ok.xml", "--variant", "nosuch"], "Mitsuba variant 'nosuch' is unavailable"),
+    (["render", "{d}/ok.xml", "--adaptive"], "--adaptive needs the trihex_adaptive integrator"),
+    (["render", "{d}/ok.xml", "--res", "64"], "--res expects WxH"),
+    (["render", "{d}/ok.xml", "--mode", "bogus"], "unknown --mode 'bogus'"),
+    (["render", "{d}/ok.xml", "--sampler", "multijitter", "--mode", "film"],
+     "it needs --sampler trihex"),
+    (["render", "{d}/ok.xml", "--passes", "3", "--spp", "16", "-o", "{o}/x.exr"],
+     "--passes 3 does not divide the 16 samples per pixel"),
     # sample
     (["sample", "-n", "0", "--out", "{o}/s.npy"], "must be a positive integer, got 0"),
     (["sample", "-n", "ten", "--out", "{o}/s.npy"], "expected a positive integer, got 'ten'"),
@@ -151,6 +178,14 @@ def _make_inputs(d: Path) -> None:
     (d / "file.txt").write_text("not an image, not an array\n")
     (d / "corrupt.npz").write_bytes(b"PK\x03\x04 this is not a table")
     (d / "bad.png").write_bytes(b"\x89PNG\r\n\x1a\n truncated")
+    (d / "ok.xml").write_text((scenes_dir() / "direct_area.xml").read_text())
+    (d / "broken.xml").write_text('<scene version="3.0.0"><shape type="sphere"/>')
+    (d / "notscene.xml").write_text("<foo/>")
+    (d / "nosensor.xml").write_text('<scene version="3.0.0"><shape type="sphere"/></scene>')
+    (d / "two.xml").write_text('<scene version="3.0.0"><sensor type="perspective"/>'
+                               '<sensor type="perspective" id="b"/></scene>')
+    (d / "badplugin.xml").write_text('<scene version="3.0.0"><shape type="nosuchshape"/>'
+                                     '<sensor type="perspective"/></scene>')
     np.save(d / "neg.npy", -np.ones((4, 4)))
     np.save(d / "pts.npy", np.random.default_rng(0).random((64, 2)))
     np.save(d / "pts3.npy", np.zeros((10, 3)))
@@ -200,13 +235,13 @@ def test01_bad_input_is_one_line_and_leaves_nothing(results, index):
     assert CASES[index][1].format(d=d) in res.stderr, res.stderr
     assert not _files(folder), f"left behind: {sorted(_files(folder))}"
     assert not work["calls"], f"did work before failing: {work['calls']}"
-    assert work["peak_bytes"] < MAX_BYTES, f"allocated {work['peak_bytes'] / 2**20:.0f} MiB"
+    assert work["peak_bytes"] < MAX_BYTES, f"peak memory {work['peak_bytes'] / 2**20:.0f} MiB"
 
 
 def test02_enough_cases_over_every_command():
     covered = {_command(argv) for argv, _ in CASES}
     assert len(CASES) >= 25
-    assert {"sample", "centroids", "spectrum", "fig2", "bench", "study uniform",
+    assert {"render", "sample", "centroids", "spectrum", "fig2", "bench", "study uniform",
             "study integration", "study pixel", "study pixelsets", "study envmap", "study lightsets",
             "study targets", "build tiling", "build lut", "build repair", "build banks"} <= covered
 

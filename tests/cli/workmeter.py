@@ -2,8 +2,8 @@
 
 ``python workmeter.py ARGS...``: the CLI's exit code is this process's. The JSON record
 holds the calls of every function that does a command's real work (a Mitsuba render, a
-point set, a sampler bank, a table build), by name, and the peak of the memory that Python
-and numpy allocated (tracemalloc). Tests bound these instead of a time, so a loaded or
+point set, a sampler bank, a table build), by name, and the process's peak resident memory
+(libraries included). Tests bound these instead of a time, so a loaded or
 slow machine cannot fail them.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tracemalloc
+import resource
 
 #: (file name suffix, function name) of the functions that do a command's work.
 WORK = {
@@ -36,7 +36,6 @@ def main(argv: list[str]) -> int:
                 if name == frame.f_code.co_name and path.endswith(suffix):
                     calls[name] = calls.get(name, 0) + 1
 
-    tracemalloc.start()
     sys.setprofile(profile)
     try:
         from trihex.cli.main import main as cli
@@ -45,7 +44,7 @@ def main(argv: list[str]) -> int:
         code = exc.code if isinstance(exc.code, int) else 1
     finally:
         sys.setprofile(None)
-        peak = tracemalloc.get_traced_memory()[1]
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
         with open(os.environ["TRIHEX_WORKMETER"], "w") as f:
             json.dump({"calls": calls, "peak_bytes": peak}, f)
     return code or 0

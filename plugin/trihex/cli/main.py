@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 
 from trihex import __version__
-from trihex.cli import commands, study
+from trihex.cli import commands, render, study
 from trihex.cli.args import Parser
 from trihex.errors import TrihexError
 
@@ -20,6 +20,7 @@ def make_parser() -> Parser:
                "builder; the Mitsuba 3 plugins are registered by 'import trihex'.")
     p.add_argument("--version", action="version", version=f"trihex {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    render.add_render(sub)
     commands.add_sample(sub)
     commands.add_centroids(sub)
     commands.add_spectrum(sub)

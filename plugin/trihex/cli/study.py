@@ -223,8 +223,9 @@ def _run_pixel(args) -> None:
         scenes = names(args.scenes, list(rd.SCENES), "scene")
     else:
         scenes = [] if args.scene else list(rd.SCENES)
-    samplers = names(args.samplers, SAMPLERS, "sampler", ("trihex:", "trihex-film:")) \
-        if args.samplers else list(SAMPLERS)
+    samplers = names(args.samplers, SAMPLERS + (rd.PIXEL_SAMPLER,), "sampler",
+                     tuple(f"{k}{c}" for k in ("trihex", rd.FILM_SAMPLER, rd.PIXEL_SAMPLER)
+                           for c in ":+")) if args.samplers else list(SAMPLERS)
     if args.workers is not None and args.scheduler is not None:
         raise TrihexError("give --workers (a local Dask cluster) or --scheduler (an existing "
                           "one), not both")

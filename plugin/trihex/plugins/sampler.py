@@ -148,6 +148,7 @@ import weakref
 from trihex.memory import trim_heap
 from trihex.runtime.bank import (MAX_BANK_POINTS, film_count_range, film_sets, point_bank,
                                  power_of_two_sets)
+from trihex.runtime.cmj import cmj_grid, strata_bank
 from trihex.plugins.filmsize import find_sensor_film
 from trihex.plugins.registry import (PluginError, check_properties,
                                      prop_int, prop_str)
@@ -155,8 +156,11 @@ from trihex.plugins.registry import (PluginError, check_properties,
 PLUGIN = "trihex"
 PROJECTIONS = ("stratified", "trihex")
 _PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots",
-          "film_width", "film_height", "mode")
-MODES = ("pixel", "film")
+          "film_width", "film_height", "mode", "dims")
+MODES = ("auto", "pixel", "film")
+#: What draws the dimensions after the film position: correlated multi-jittered sets of the
+#: pixel's count, or trihex sets (module docs).
+DIMS = ("cmj", "trihex")
 MAX_SAMPLE_COUNT = 1 << 20
 MAX_SETS = 1 << 14                  # a bank's build time grows with its sets
 
@@ -239,7 +243,9 @@ def make_sampler_class(mi, dr):
             self.slots_text = prop_str(props, "emitter_slots", "", _error)
             self.slots = read_slots(self.slots_text)
             self.film_prop = read_film(props)
-            self.mode = prop_str(props, "mode", "pixel", _error, MODES)
+            self.mode = prop_str(props, "mode", "auto", _error, MODES)
+            self.dims = prop_str(props, "dims", "cmj", _error, DIMS)
+            self.grid = cmj_grid(self.sample_count())
             self._check_table()
             self._bank_key = None
             self.bank = mi.Float(0) if jit else None
@@ -275,7 +281,7 @@ def make_sampler_class(mi, dr):
             from trihex.runtime.lut import load_lut, lut_identity
             try:
                 lut_identity(self.table)
-                if self.mode == "film":
+                if self.mode != "pixel" and jit:
                     load_lut(self.table)
             except TableError as exc:
                 raise _error(f"property 'table': {exc}") from None
@@ -329,9 +335,12 @@ def make_sampler_class(mi, dr):
             if wavefront > 1:
                 self.layout = film, self.spw
             self.film_active = False
-            if self.mode != "film" or wavefront == 1:
+            if self.mode == "pixel" or wavefront == 1:
                 return                               # film_note: the last render's
             self.film_note = ""
+            if film is None and self.mode == "auto":
+                self.film_note = "film unknown"
+                return
             if film is None:
                 raise _error(f"mode 'film' on a wavefront of {wavefront} lanes whose film is "
                              "unknown: set the properties 'film_width' and 'film_height' "
@@ -341,16 +350,21 @@ def make_sampler_class(mi, dr):
                 self.film_note = "adjoint integrator"
             elif found is not None and found.box_filter:
                 self.film_note = "box filter"
-            if self.film_note:
-                warnings.warn(f"[{PLUGIN} sampler] mode 'film' falls back to per-pixel sets "
-                              f"for this render: {FALLBACK[self.film_note]}", stacklevel=4)
-                return
-            if found is None:
+            elif found is None:
                 self.film_note = "filter unchecked"
+            if self.film_note in FALLBACK:
+                if self.mode == "film":
+                    warnings.warn(f"[{PLUGIN} sampler] mode 'film' falls back to per-pixel "
+                                  f"sets for this render: {FALLBACK[self.film_note]}",
+                                  stacklevel=4)
+                return
+            if self.film_note and self.mode == "auto":  # the filter may be a box: per-pixel
+                return
             self.film_active = True
 
         def set_sample_count(self, spp: int) -> None:
             super().set_sample_count(check_sample_count(spp))
+            self.grid = cmj_grid(spp)
             self._ensure_bank()
 
         def seed(self, seed=0, wavefront_size: int = 0xFFFFFFFF) -> None:
@@ -455,13 +469,15 @@ def make_sampler_class(mi, dr):
             a, b = film_count_range(self.spw)
             lo, hi = max(1, min(lo, a)), min(MAX_SAMPLE_COUNT, max(hi, b))
             sets = film_sets(self.requested_sets, hi)
-            cfg = (mi.variant(), sets) + self._bank_key
+            cfg = (mi.variant(), sets, self.dims) + self._bank_key
             if _FILM_BANKS.get("cfg") != cfg:
                 _FILM_BANKS.clear()                   # one configuration at a time
                 _FILM_BANKS.update(cfg=cfg, sizes={}, flat={})
             sizes = _FILM_BANKS["sizes"]
             for n in range(lo, hi + 1):
-                if n not in sizes:
+                if n not in sizes and self.dims == "cmj":
+                    sizes[n] = film_bank(strata_bank(n, sets, self.base_seed), self.base_seed)
+                elif n not in sizes:
                     sizes[n] = film_bank(self._table_call(point_bank, self.table, n, sets,
                                                           self.base_seed, self.projections),
                                          self.base_seed)
@@ -522,9 +538,48 @@ def make_sampler_class(mi, dr):
             spp = self.sample_count()
             if self.film_active:
                 return self._film_next_2d(active)
+            film_dim = self._calls == 0
             self._calls += 1
             h0, h1, s, pixel, d, epoch = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
+            if self.dims == "cmj":
+                point = self._cmj_2d(j, h0, h1)
+                if film_dim and jit:
+                    point = dr.select(d == 0, self._trihex_2d(h0, h1, j, active), point)
+                elif film_dim and d == 0:
+                    point = self._trihex_2d(h0, h1, j, active)
+            else:
+                point = self._trihex_2d(h0, h1, j, active)
+            if self.slots:
+                point = self._slot_code(point, j, pixel, d, epoch, spp)
+            return point
+
+        def _cmj_2d(self, p, h0, h1):
+            """Point p of the pixel's correlated multi-jittered set of spp = m x n points
+            (Kensler 2013; ``cmj_grid``): cell (p mod m, p div m), sub-strata from two
+            permutations shared by the set's columns and rows, a uniform jitter."""
+            m, n = self.grid
+            col, row = p % m, p // m
+            seed = h0 ^ 0x68BC21EB
+            if jit:
+                sx = mi.permute_kensler(col, m, seed * 0x51633E2D)
+                sy = mi.permute_kensler(row, n, seed * 0x02E5BE93)
+                jx = mi.sample_tea_float32(p, h1 ^ 0xA399D265)
+                jy = mi.sample_tea_float32(p, h1 ^ 0x711AD6A5)
+                x = (mi.Float(col) + (mi.Float(sy) + jx) * (1.0 / n)) * (1.0 / m)
+                y = (mi.Float(row) + (mi.Float(sx) + jy) * (1.0 / m)) * (1.0 / n)
+                return mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
+            sx = mi.permute_kensler(col, m, (seed * 0x51633E2D) & 0xFFFFFFFF)
+            sy = mi.permute_kensler(row, n, (seed * 0x02E5BE93) & 0xFFFFFFFF)
+            jx = mi.sample_tea_float32(p, h1 ^ 0xA399D265)
+            jy = mi.sample_tea_float32(p, h1 ^ 0x711AD6A5)
+            x = (col + (sy + jx) / n) / m
+            y = (row + (sx + jy) / m) / n
+            return mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
+
+        def _trihex_2d(self, h0, h1, j, active):
+            """Point j of the pixel's trihex bank set, toroidally shifted (module docs)."""
+            spp = self.sample_count()
             g0, g1 = mi.sample_tea_32(h1, h0)
             shift_x = mi.Float(g0 >> 8) * to_unit if jit else (g0 >> 8) * to_unit
             shift_y = mi.Float(g1 >> 8) * to_unit if jit else (g1 >> 8) * to_unit
@@ -534,15 +589,11 @@ def make_sampler_class(mi, dr):
                 x, y = p.x + shift_x, p.y + shift_y
                 x = dr.select(x >= 1, x - 1, x)
                 y = dr.select(y >= 1, y - 1, y)
-                point = mi.Point2f(x, y)
-            else:
-                px, py = self.bank[set_id, j]
-                x = (float(px) + shift_x) % 1.0
-                y = (float(py) + shift_y) % 1.0
-                point = mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
-            if self.slots:
-                point = self._slot_code(point, j, pixel, d, epoch, spp)
-            return point
+                return mi.Point2f(x, y)
+            px, py = self.bank[set_id, j]
+            x = (float(px) + shift_x) % 1.0
+            y = (float(py) + shift_y) % 1.0
+            return mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
 
         def next_1d(self, active=True):
             spp = self.sample_count()
@@ -572,9 +623,17 @@ def make_sampler_class(mi, dr):
             g0, g1 = mi.sample_tea_32(h1, h0)
             at = self.fl_boff + (h0 & self.fbank_mask) * n + r     # the set's point r
             b = dr.gather(mi.Point2f, self.fbank, at, active)
-            x = b.x + mi.Float(g0 >> 8) * to_unit
-            y = b.y + mi.Float(g1 >> 8) * to_unit
-            point = mi.Point2f(dr.select(x >= 1, x - 1, x), dr.select(y >= 1, y - 1, y))
+            if self.dims == "cmj":      # strata, shifted cyclically, jittered (runtime.cmj)
+                nf = mi.Float(n)
+                x = b.x + mi.Float(g0 % n)
+                y = b.y + mi.Float(g1 % n)
+                x = (dr.select(x >= nf, x - nf, x) + mi.sample_tea_float32(g0, r)) / nf
+                y = (dr.select(y >= nf, y - nf, y) + mi.sample_tea_float32(g1, r)) / nf
+                point = mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
+            else:
+                x = b.x + mi.Float(g0 >> 8) * to_unit
+                y = b.y + mi.Float(g1 >> 8) * to_unit
+                point = mi.Point2f(dr.select(x >= 1, x - 1, x), dr.select(y >= 1, y - 1, y))
             if self.slots:
                 j = dr.gather(mi.UInt32, self.fperm, at, active)
                 point = self._slot_code(point, j, q, d, self.epoch, n)
@@ -602,8 +661,10 @@ def make_sampler_class(mi, dr):
                 p["emitter_slots"] = self.slots_text
             if self.film_prop is not None:
                 p["film_width"], p["film_height"] = self.film_prop
-            if self.mode != "pixel":
+            if self.mode != "auto":
                 p["mode"] = self.mode
+            if self.dims != "cmj":
+                p["dims"] = self.dims
             return p
 
         def fork(self):
@@ -636,13 +697,16 @@ def make_sampler_class(mi, dr):
             extra = (f", film={film[0]}x{film[1]}" if film is not None else "") + \
                 (f", samples_per_wavefront={spw}" if spw is not None else "")
             mode = self.mode
-            if mode == "film" and not jit:
+            if mode != "pixel" and not jit:
                 mode += " (scalar: per-pixel)"
             elif mode == "film" and self.film_note:
                 mode += (" (per-pixel: " if self.film_note in FALLBACK else " (") + \
                     self.film_note + ")"
+            elif mode == "auto" and self.layout is not None:
+                mode += " (per-pixel: " + self.film_note + ")" if self.film_note else " (film)"
             return (f"TrihexSampler[sample_count={self.sample_count()}, mode='{mode}', "
-                    f"table='{self.table}', sets={self.n_sets}, projections='{self.projections}', "
+                    f"dims='{self.dims}', table='{self.table}', sets={self.n_sets}, "
+                    f"projections='{self.projections}', "
                     f"emitter_slots='{self.slots_text}', seed={self.base_seed}{extra}]")
 
     return TrihexSampler

@@ -41,7 +41,7 @@ def use_variant(variant: str = DEFAULT_VARIANT):
     try:
         mi.set_variant(variant)
     except (ImportError, AttributeError, ValueError) as exc:
-        raise RenderError(f"Mitsuba variant '{variant}' is unavailable ({exc}); "
+        raise RenderError(f"Mitsuba variant '{variant}' is unavailable; "
                           f"valid: {', '.join(mi.variants())}") from None
     from trihex.plugins import envmap
     from trihex.plugins import sampler
@@ -54,21 +54,27 @@ def use_variant(variant: str = DEFAULT_VARIANT):
 ADAPTIVE_LIGHT = "trihex_envmap"
 #: Study label of the trihex sampler in film mode (``mode="film"``); 'trihex-film:TABLE' too.
 FILM_SAMPLER = "trihex-film"
+#: Study label of the trihex sampler in per-pixel mode (``mode="pixel"``).
+PIXEL_SAMPLER = "trihex-pixel"
 
 
 def sampler_parts(label: str) -> tuple[str, str, dict]:
     """(Mitsuba sampler type, table or '', extra string properties) of a study sampler
-    label: a built-in name, 'trihex[:TABLE]', or 'trihex-film[:TABLE]' (the trihex sampler
-    with ``mode`` 'film')."""
-    kind, _, table = label.partition(":")
-    if kind == FILM_SAMPLER:
-        return "trihex", table, {"mode": "film"}
-    return kind, table, {}
+    label: a built-in name, or 'trihex[:TABLE]', 'trihex-film[:TABLE]' (``mode`` 'film'),
+    'trihex-pixel[:TABLE]' (``mode`` 'pixel'), each with optional '+NAME=VALUE' properties
+    (e.g. 'trihex-film+dims=trihex')."""
+    head, *opts = label.split("+")
+    kind, _, table = head.partition(":")
+    props = dict(o.partition("=")[::2] for o in opts)
+    mode = {FILM_SAMPLER: "film", PIXEL_SAMPLER: "pixel"}.get(kind)
+    if mode is not None:
+        return "trihex", table, {"mode": mode, **props}
+    return kind, table, props
 
 
 def film_mode(label: str) -> bool:
     """Whether a study sampler label is the trihex sampler in film mode."""
-    return label.partition(":")[0] == FILM_SAMPLER
+    return sampler_parts(label)[2].get("mode") == "film"
 
 
 def load_scene(name: str, sampler: str, spp: int, res: int, light_seed: int = 0, **params):

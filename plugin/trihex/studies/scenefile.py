@@ -129,7 +129,7 @@ def choose_sensor(root: ET.Element, path: Path, sensor: str | None) -> ET.Elemen
         inc = any(c.tag == "include" for c in root)
         raise SceneError(f"scene {path} has no sensor" + (" (sensors in <include> files are "
                          "not searched; move it into the scene file)" if inc else
-                         "; add a <sensor> with a <film> to study it"))
+                         "; add a <sensor> with a <film>"))
     if len(sensors) == 1:
         return sensors[0]
     chosen = None

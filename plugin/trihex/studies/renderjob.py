@@ -1,0 +1,239 @@
+"""One render of a Mitsuba scene file with the trihex sampler: what ``trihex render`` runs.
+
+The scene is the user's, unchanged but for its sensor's sampler: ``trihex`` (or another
+Mitsuba sampler, or the file's own with ``sampler = 'keep'``). The render runs in passes
+(independent renders of equal spp, averaged) so that a progress bar can follow it and a
+large film does not hold every sample at once; the EXR keeps every channel of the film
+(AOVs included) and an sRGB PNG preview of its first three channels is written beside it,
+both atomically.
+
+================  ==================================================================
+``spp``           samples per pixel in all (None: the file's ``sample_count``)
+``sampler``       ``trihex``, ``keep`` or a Mitsuba sampler name
+``mode``          the trihex sampler's ``mode`` (None: its default)
+``params``        values of the scene's ``$name`` parameters (``mitsuba -D``)
+``passes``        number of passes (None: by the lane budget ``PASS_LANES``)
+================  ==================================================================
+"""
+from __future__ import annotations
+
+import copy
+import os
+import re
+import resource
+import tempfile
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from trihex.fileio import publish
+from trihex.studies.render import BUILTIN_SAMPLERS, RenderError
+from trihex.studies.scenefile import (_absolute_paths, _film, _parse, _resolver, _set_int,
+                                      choose_sensor, mitsuba_message)
+
+#: Samplers ``trihex render`` takes: trihex, the scene's own, or Mitsuba's.
+SAMPLERS = ("trihex", "keep") + BUILTIN_SAMPLERS
+#: Lanes (pixels x samples) of one pass when the pass count is automatic: 2^25 = 1080p at 16 spp.
+PASS_LANES = 1 << 25
+MAX_SPP = 1 << 20
+MAX_PIXELS = 1 << 27                   # 16k x 8k
+
+
+@dataclass
+class Job:
+    """A loaded scene ready to render: the scene, its film size, spp and sampler."""
+    scene: object
+    source: str
+    size: tuple[int, int]
+    spp: int
+    passes: int
+
+    @property
+    def spp_per_pass(self) -> int:
+        return self.spp // self.passes
+
+    @property
+    def sampler(self) -> str:
+        """'trihex (mode auto (film))', 'multijitter': the sensor's sampler (after a render:
+        the mode it used)."""
+        return sampler_name(self.scene.sensors()[0].sampler())
+
+
+def parse_defines(items: list[str]) -> dict[str, str]:
+    """``-D name=value`` items as a dict (one-line errors)."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not name.strip().isidentifier():
+            raise RenderError(f"-D expects name=value, got '{item}'")
+        out[name.strip()] = value
+    return out
+
+
+def _spp_of(sampler: ET.Element | None) -> ET.Element | None:
+    return None if sampler is None else next(
+        (c for c in sampler if c.get("name") == "sample_count"), None)
+
+
+def set_sampler(sensor: ET.Element, kind: str, spp: int | None, mode: str | None) -> None:
+    """Give ``sensor`` the sampler ``kind`` (``keep``: its own) with ``spp`` samples per pixel
+    (None: the file's ``sample_count``, which may be a ``$`` parameter) and the trihex
+    ``mode``. The old sampler's other properties stay when its type is kept."""
+    old = next((c for c in sensor if c.tag == "sampler"), None)
+    if kind == "keep":
+        if old is None:
+            old = ET.SubElement(sensor, "sampler", type="independent")   # Mitsuba's default
+        if spp is not None:
+            _set_int(old, "sample_count", spp)
+        return
+    new = ET.Element("sampler", type=kind)
+    new.tail = old.tail if old is not None else "\n"
+    count = _spp_of(old)
+    if spp is not None or count is None:
+        ET.SubElement(new, "integer", name="sample_count", value=str(spp or 4))
+    else:
+        new.append(copy.deepcopy(count))
+    if old is not None and old.get("type") == kind:
+        new.extend(copy.deepcopy(c) for c in old
+                   if c.get("name") not in ("sample_count", "mode"))
+    if mode is not None:
+        ET.SubElement(new, "string", name="mode", value=mode)
+    index = list(sensor).index(old) if old is not None else 0
+    if old is not None:
+        sensor.remove(old)
+    sensor.insert(index, new)
+
+
+def load_job(path: Path, *, spp: int | None, sampler: str, mode: str | None = None,
+             params: dict | None = None, sensor: str | None = None,
+             res: tuple[int, int] | None = None, passes: int | None = None) -> Job:
+    """Parse, edit and load the scene (every error one line); a :class:`Job`."""
+    import mitsuba as mi
+    if sampler not in SAMPLERS:
+        raise RenderError(f"unknown sampler '{sampler}'; valid: {', '.join(SAMPLERS)}")
+    if mode is not None and sampler != "trihex":
+        raise RenderError(f"--mode sets the trihex sampler's mode; it needs --sampler trihex "
+                          f"(got '{sampler}')")
+    if spp is not None and not 1 <= spp <= MAX_SPP:
+        raise RenderError(f"--spp must be in [1, {MAX_SPP}], got {spp}")
+    root = _parse(path)
+    text = path.read_text(errors="replace")
+    params = dict(params or {})
+    unknown = [k for k in params if f"${k}" not in text]
+    if unknown:
+        raise RenderError(f"-D {unknown[0]}: scene {path} has no ${unknown[0]} parameter")
+    chosen = choose_sensor(root, path, sensor)
+    set_sampler(chosen, sampler, spp, mode)
+    if res is not None:
+        film = _film(chosen, path, True)
+        _set_int(film, "width", res[0])
+        _set_int(film, "height", res[1])
+    _absolute_paths(root, path.parent)
+    xml = ET.tostring(root, encoding="unicode")
+    used = {k: v for k, v in params.items() if f"${k}" in xml}   # the replaced sampler's go
+    _resolver(str(path.parent))
+    try:
+        scene = mi.load_string(xml, **used)
+    except Exception as exc:                 # noqa: BLE001 - Mitsuba raises several types
+        raise RenderError(f"scene {path} does not load: {mitsuba_message(exc, str(path))}") \
+            from None
+    sensors = scene.sensors()
+    if not sensors:
+        raise RenderError(f"scene {path} has no sensor")
+    size = tuple(int(v) for v in sensors[0].film().crop_size())
+    if size[0] * size[1] > MAX_PIXELS:
+        raise RenderError(f"film {size[0]}x{size[1]} is over {MAX_PIXELS} pixels; "
+                          "give a smaller --res")
+    n = int(sensors[0].sampler().sample_count())
+    if passes is None:
+        passes = plan_passes(size[0] * size[1], n)
+    elif n % passes:
+        raise RenderError(f"--passes {passes} does not divide the {n} samples per pixel")
+    return Job(scene, str(path), size, n, passes)
+
+
+def sampler_name(sampler) -> str:
+    """'trihex (mode film)', 'multijitter': the sampler's plugin name (and trihex mode)."""
+    text = str(sampler)
+    m = re.match(r"(\w+?)Sampler", text)
+    name = m.group(1).lower() if m else text.split("[")[0]
+    mode = re.search(r"mode='([^']*)'", text)
+    return name + (f" (mode {mode.group(1)})" if mode else "")
+
+
+def plan_passes(pixels: int, spp: int, lanes: int = PASS_LANES) -> int:
+    """The fewest equal passes (a divisor of spp) of at most ``lanes`` lanes each."""
+    for k in range(1, spp + 1):
+        if spp % k == 0 and pixels * (spp // k) <= lanes:
+            return k
+    return spp
+
+
+def pass_seed(seed: int, index: int) -> int:
+    """The render seed of pass ``index`` (distinct per seed and pass, 32 bits)."""
+    return (int(seed) * 0x9E3779B1 + index * 0x85EBCA77 + index) & 0xFFFFFFFF
+
+
+def render_job(job: Job, seed: int = 0, progress: bool = True) -> tuple[np.ndarray, list[str]]:
+    """(the mean image of the job's passes, (H, W, C) float32; the film's channel names)."""
+    import drjit as dr
+    import mitsuba as mi
+    from tqdm import tqdm
+    acc = None
+    bar = tqdm(total=job.passes, unit="pass", desc="render", leave=False,
+               disable=True if not progress else None)      # None: off when not a terminal
+    with bar:
+        for p in range(job.passes):
+            img = mi.render(job.scene, spp=job.spp_per_pass, seed=pass_seed(seed, p))
+            dr.eval(img)
+            a = np.asarray(img, dtype=np.float64)
+            acc = a if acc is None else acc + a
+            bar.update(1)
+    film = job.scene.sensors()[0].film()
+    bmp = film.bitmap()
+    names = [bmp.struct_()[i].name for i in range(bmp.channel_count())]
+    return (acc / job.passes).astype(np.float32), names
+
+
+def _write(path: Path, bitmap) -> None:
+    """``bitmap`` written to ``path`` through a temp file beside it and a rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        bitmap.write(tmp)
+        publish(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def srgb_preview(image: np.ndarray) -> np.ndarray:
+    """An 8-bit sRGB image of the first three channels (one channel: grey), clipped to [0, 1]."""
+    rgb = image[..., :3] if image.shape[-1] >= 3 else np.repeat(image[..., :1], 3, axis=-1)
+    rgb = np.clip(np.nan_to_num(rgb, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    srgb = np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * rgb ** (1 / 2.4) - 0.055)
+    return np.round(srgb * 255).astype(np.uint8)
+
+
+def write_outputs(image: np.ndarray, names: list[str], exr: Path) -> Path:
+    """The EXR (every channel) and its PNG preview beside it; returns the PNG's path."""
+    import mitsuba as mi
+    png = exr.with_suffix(".png")
+    fmt = {3: mi.Bitmap.PixelFormat.RGB, 4: mi.Bitmap.PixelFormat.RGBA,
+           1: mi.Bitmap.PixelFormat.Y}.get(len(names), mi.Bitmap.PixelFormat.MultiChannel)
+    if fmt == mi.Bitmap.PixelFormat.MultiChannel:
+        full = mi.Bitmap(np.ascontiguousarray(image), fmt, names)
+    else:
+        full = mi.Bitmap(np.ascontiguousarray(image), fmt)
+    _write(exr, full)
+    _write(png, mi.Bitmap(np.ascontiguousarray(srgb_preview(image)), mi.Bitmap.PixelFormat.RGB))
+    return png
+
+
+def peak_memory_mb() -> float:
+    """This process's peak resident memory, MB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+

@@ -1,0 +1,79 @@
+"""``trihex render``: real renders of the bundled scene and of plain Mitsuba scene files.
+
+Bad input is in test_bad_input.py (its cases run with the work meter).
+"""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from helpers import HAS_LLVM, run
+from plainscene import write_plain_scene
+from trihex.resources import scenes_dir
+
+pytestmark = pytest.mark.skipif(not HAS_LLVM, reason="needs LLVM 19: run through `make test`")
+SUMMARY = re.compile(r"rendered (\S+): (\d+)x(\d+), (\d+) spp \((\d+) pass(?:es)?\), sampler "
+                     r"(.+?), ([\d.]+) s, peak memory (\d+) MB -> (\S+), (\S+)$")
+
+
+def _summary(res) -> re.Match:
+    assert res.returncode == 0, res.stderr
+    m = SUMMARY.search(res.stdout.strip().splitlines()[-1])
+    assert m, res.stdout
+    return m
+
+
+def _exr(path):
+    import OpenEXR
+    with OpenEXR.File(str(path)) as f:
+        return {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
+
+
+def test01_no_scene_renders_the_bundled_scene(tmp_path):
+    res = run("render", "--quiet", cwd=tmp_path)
+    m = _summary(res)
+    assert "no scene given: rendering the bundled scene path_box" in res.stdout
+    assert m.group(1, 2, 3, 4) == ("path_box.xml", "256", "256", "64")
+    assert m.group(6).startswith("trihex")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["path_box.exr", "path_box.png"]
+    rgb = _exr(tmp_path / "path_box.exr")["RGB"]
+    assert rgb.shape == (256, 256, 3) and np.isfinite(rgb).all() and rgb.mean() > 0.05
+
+
+def test02_a_plain_scene_renders_with_trihex_at_its_film_size(tmp_path):
+    scene = write_plain_scene(tmp_path, 40, 30)          # <sampler type="independent">
+    res = run("render", str(scene), "--spp", "16", "-o", "x.exr", "--quiet", cwd=tmp_path)
+    m = _summary(res)
+    assert m.group(2, 3, 4) == ("40", "30", "16") and m.group(6).startswith("trihex")
+    assert _exr(tmp_path / "x.exr")["RGB"].shape == (30, 40, 3)
+    assert (tmp_path / "x.png").is_file()
+    keep = run("render", str(scene), "--sampler", "keep", "-o", "k.exr", "--quiet", cwd=tmp_path)
+    assert _summary(keep).group(4, 6) == ("64", "independent")     # the file's own sampler
+
+
+def test03_defines_set_scene_parameters(tmp_path):
+    scene = str(scenes_dir() / "direct_area.xml")
+    res = run("render", scene, "-D", "spp=8", "-D", "res=32", "--quiet", cwd=tmp_path)
+    assert _summary(res).group(2, 3, 4) == ("32", "32", "8")
+
+
+def test04_passes_average_to_the_single_pass_image(tmp_path):
+    """Four passes of 16 spp against one of 64: equal in the image mean within noise, and
+    the passes are distinct renders (not one seed repeated)."""
+    scene = str(scenes_dir() / "direct_area.xml")
+    common = ("-D", "res=32", "--spp", "64", "--quiet")
+    one = _summary(run("render", scene, *common, "-o", "one.exr", cwd=tmp_path))
+    four = _summary(run("render", scene, *common, "--passes", "4", "-o", "four.exr",
+                        cwd=tmp_path))
+    assert one.group(5) == "1" and four.group(5) == "4"
+    a, b = _exr(tmp_path / "one.exr")["RGB"], _exr(tmp_path / "four.exr")["RGB"]
+    two = _summary(run("render", scene, "-D", "res=32", "--spp", "16", "--quiet", "-o",
+                       "p.exr", cwd=tmp_path))
+    assert two.group(5) == "1"
+    single = _exr(tmp_path / "p.exr")["RGB"]
+    # per-pixel spread of a 16-spp render around the 64-spp one bounds the mean's noise
+    sigma = np.std(single - a) / np.sqrt(a.size)
+    assert abs(a.mean() - b.mean()) < 6 * sigma + 1e-6
+    assert not np.array_equal(a, b)
