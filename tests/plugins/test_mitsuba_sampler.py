@@ -27,8 +27,10 @@ from helpers import llvm_only  # noqa: E402
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 
-def _load(spp: int):
-    return mi.load_dict({"type": "trihex", "sample_count": spp})
+def _load(spp: int, dims: str = "trihex"):
+    """The trihex sampler; ``dims`` 'trihex' puts trihex sets in every dimension (upstream's
+    checks draw next_1d before next_2d, so with 'cmj' the 2D draws would be multijitter's)."""
+    return mi.load_dict({"type": "trihex", "sample_count": spp, "dims": dims})
 
 
 def _histograms_scalar(sampler, res: int) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +96,20 @@ def test02_uniform_wavefront_1024(llvm):
     ind = _histograms_wavefront(mi.load_dict({"type": "independent", "sample_count": 1024}),
                                 16)
     _check_uniform(h1, h2, atol=0.5, independent_2d=ind[1])
+
+
+def test01b_cmj_dimensions_as_multijitter_scalar(scalar):
+    """dims = 'cmj': the later dimensions pass upstream's multijitter check as it is
+    (test_multijitter.py::test01_multijitter_scalar, res=16, atol=0.5 on both histograms)."""
+    h1, h2 = _histograms_scalar(_load(1024, "cmj"), 16)
+    assert np.allclose(h1, 1024 / 16, atol=0.5) and np.allclose(h2, 1024 / 256, atol=0.5)
+
+
+@llvm_only
+def test02b_cmj_dimensions_as_multijitter_wavefront(llvm):
+    """The same for a wavefront (test02_multijitter_wavefront, res=16, atol=0.5)."""
+    h1, h2 = _histograms_wavefront(_load(1024, "cmj"), 16)
+    assert np.allclose(h1, 1024 / 16, atol=0.5) and np.allclose(h2, 1024 / 256, atol=0.5)
 
 
 def test03_uniform_scalar_1369(scalar):

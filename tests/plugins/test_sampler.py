@@ -304,10 +304,12 @@ def test15_samples_per_pass_renders_like_one_pass(quiet):
 
 @llvm_only
 def test16_samples_per_pass_with_sample_border(quiet):
-    """Gaussian filter with sample_border: the grid is the crop plus twice the filter border."""
+    """Gaussian filter with sample_border, per-pixel mode: the grid is the crop plus twice
+    the filter border."""
     def scene(samples_per_pass=None):
         d = _cornell(16, samples_per_pass, res=12)
         d["sensor"]["film"].update(rfilter={"type": "gaussian"}, sample_border=True)
+        d["sensor"]["sampler"]["mode"] = "pixel"     # film mode: a fresh film set a pass
         return mi.load_dict(d)
     one = np.array(mi.render(scene(), seed=1))
     sc = scene(8)

@@ -624,9 +624,9 @@ def make_sampler_class(mi, dr):
             at = self.fl_boff + (h0 & self.fbank_mask) * n + r     # the set's point r
             b = dr.gather(mi.Point2f, self.fbank, at, active)
             if self.dims == "cmj":      # strata, shifted cyclically, jittered (runtime.cmj)
-                nf = mi.Float(n)
-                x = b.x + mi.Float(g0 % n)
-                y = b.y + mi.Float(g1 % n)
+                nf = mi.Float(n)          # shifts floor(n u): no integer division
+                x = b.x + dr.floor(nf * (mi.Float(g0 >> 8) * to_unit))
+                y = b.y + dr.floor(nf * (mi.Float(g1 >> 8) * to_unit))
                 x = (dr.select(x >= nf, x - nf, x) + mi.sample_tea_float32(g0, r)) / nf
                 y = (dr.select(y >= nf, y - nf, y) + mi.sample_tea_float32(g1, r)) / nf
                 point = mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
