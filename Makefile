@@ -11,7 +11,7 @@ TEST_WORKERS ?= auto
 FIND_LLVM = $$($(BIN)/python -m trihex.llvm 2>/dev/null)
 WITH_LLVM = DRJIT_LIBLLVM_PATH="$(FIND_LLVM)"
 
-.PHONY: all setup llvm test demo bench clean
+.PHONY: all setup llvm browser test demo bench clean
 
 all: test
 
@@ -39,13 +39,26 @@ llvm: $(VENV)/.installed
 
 setup: $(VENV)/.installed llvm
 
-test: setup
+# headless Chromium for the report page's browser test: Debian's 'chromium', installed as
+# root when missing; elsewhere the test is skipped with a message (never a failed set-up)
+browser:
+	@if command -v chromium >/dev/null || command -v chromium-browser >/dev/null; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing chromium (the report page's browser test)"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
+	    >/dev/null) || echo "note: chromium could not be installed; its test is skipped"; \
+	else echo "note: no chromium; the report page's browser test is skipped"; fi
+
+test: setup browser
 	$(WITH_LLVM) $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 demo: setup
 	$(WITH_LLVM) $(BIN)/trihex fig2 --out results/fig2
-	$(WITH_LLVM) $(BIN)/trihex study pixel --scenes direct_area --samplers independent,multijitter,trihex \
-	  --spp 4,16,64 --seeds 2 --bias-renders 0 --images --out results/demo
+	mkdir -p results/demo
+	$(WITH_LLVM) $(BIN)/trihex render -o results/demo/path_box.exr
+	$(WITH_LLVM) $(BIN)/trihex study pixel --scenes aa_checker,path_box \
+	  --samplers independent,multijitter,trihex --filter gaussian \
+	  --spp 4,16,64 --seeds 2 --bias-renders 0 --out results/demo
 
 bench: setup
 	mkdir -p results/bench

@@ -62,7 +62,8 @@ def test04_film_mode_next_to_trihex_under_both_filters(tmp_path):
     only under the gaussian (under a box it would repeat trihex) and there beats per-pixel
     trihex on anti-aliasing; its bias check is keyed SCENE|trihex-film."""
     out = tmp_path / "o"
-    res = run("study", "pixel", "--scenes", "aa_checker", "--samplers", "trihex,trihex-film",
+    res = run("study", "pixel", "--scenes", "aa_checker", "--samplers",
+              "trihex,trihex-film,trihex-pixel",
               "--spp", "16", "--seeds", "2", "--res", "32", "--filter", "box,gaussian",
               "--ref-spp", "1024", "--bias-renders", "2", "--quiet", "--out", str(out))
     assert res.returncode == 0, res.stderr[-3000:]
@@ -70,11 +71,16 @@ def test04_film_mode_next_to_trihex_under_both_filters(tmp_path):
     rows = list(csv.DictReader(open(out / "pixel.csv")))
     cells = {(r["scene"], r["sampler"], r["filter"]) for r in rows}
     assert cells == {("aa_checker_box", "trihex", "box"),
+                     ("aa_checker_box", "trihex-pixel", "box"),
                      ("aa_checker_gaussian", "trihex", "gaussian"),
+                     ("aa_checker_gaussian", "trihex-pixel", "gaussian"),
                      ("aa_checker_gaussian", "trihex-film", "gaussian")}
-    mse = {s: sum(float(r["mse"]) for r in rows if r["sampler"] == s
-                  and r["filter"] == "gaussian") for s in ("trihex", "trihex-film")}
-    assert mse["trihex-film"] < 0.9 * mse["trihex"]
+    mse = {(s, f): sum(float(r["mse"]) for r in rows if r["sampler"] == s and r["filter"] == f)
+           for s in ("trihex", "trihex-film", "trihex-pixel") for f in ("box", "gaussian")}
+    assert mse["trihex-film", "gaussian"] < 0.9 * mse["trihex-pixel", "gaussian"]
+    # the default (mode auto) is film mode under the gaussian, per-pixel under the box
+    assert mse["trihex", "gaussian"] == mse["trihex-film", "gaussian"]
+    assert mse["trihex", "box"] == mse["trihex-pixel", "box"]
     bias = json.loads((out / "pixel_summary.json").read_text())["bias"]
-    assert set(bias) == {"aa_checker_box", "aa_checker_gaussian",
-                         "aa_checker_gaussian|trihex-film"}
+    assert set(bias) == {"aa_checker_box", "aa_checker_gaussian", "aa_checker_box|trihex-pixel",
+                         "aa_checker_gaussian|trihex-film", "aa_checker_gaussian|trihex-pixel"}

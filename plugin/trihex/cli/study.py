@@ -212,6 +212,9 @@ def _add_pixel(studies):
                    help="render on an existing Dask cluster (e.g. tcp://host:8786); scene "
                    "files must be at the same paths on its workers")
     q.add_argument("--images", action="store_true", help="also write 16-spp PNGs")
+    q.add_argument("--no-report", dest="report", action="store_false",
+                   help="no report.html (the table, charts, images side by side and error "
+                   "maps; on by default, implies --images)")
     q.set_defaults(func=_run_pixel)
     return q
 
@@ -234,6 +237,7 @@ def _run_pixel(args) -> None:
                         crop=args.crop, filt=args.filter)
     st = run_study(out, specs, samplers=samplers, spps=args.spp, seeds=args.seeds,
                    ref_spp=args.ref_spp, bias_renders=args.bias_renders, images=args.images,
+                   report=args.report,
                    progress=not args.quiet, workers=args.workers, scheduler=args.scheduler,
                    target_mse=args.target_mse)
     _print_render_summary(summarize(st.rows), st.bias, "scene",
@@ -256,7 +260,7 @@ def _run_pixel(args) -> None:
     print(f"cells: {c['rendered']} rendered, {c['done']} already done, {c['skipped']} skipped "
           f"(spp the sampler rounds, film mode under a box filter); {others or 'no other renders'}; {st.backend}")
     print(f"wrote {out / 'pixel.csv'}, {out / 'pixel_study.png'} (cells: "
-          f"{out / 'pixel_cells.jsonl'})")
+          f"{out / 'pixel_cells.jsonl'})" + (f", {out / 'report.html'}" if args.report else ""))
 
 
 def _add_envmap(studies):
@@ -276,6 +280,8 @@ def _add_envmap(studies):
     q.add_argument("--bias-spp", type=int_list, default=[16],
                    help="spp of the bias checks, each with --bias-renders renders of distinct "
                    "render seeds (default 16)")
+    q.add_argument("--no-report", dest="report", action="store_false",
+                   help="no report.html (table, chart, images beside the reference, error maps)")
     q.set_defaults(func=_run_envmap)
     return q
 
@@ -289,6 +295,7 @@ def _run_envmap(args) -> None:
         else list(SAMPLERS)
     out = output_dir(args.out)
     rows, bias, chi2 = envmap_study(out, maps=maps, spps=args.spp, seeds=args.seeds,
+                                    report=args.report,
                                     res=args.res, samplers=samplers,
                                     bias_renders=args.bias_renders, chi2_sets=args.chi2_sets,
                                     bias_spps=tuple(args.bias_spp), progress=not args.quiet)
@@ -298,7 +305,8 @@ def _run_envmap(args) -> None:
         print(f"chi2 {rd.ADAPTIVE_LIGHT} {m}: {c['points']} pool directions (S = "
               f"{c['sample_count']}, {c['sets']} sets) vs pdf_direction: p = {c['p_value']:.3g}, "
               + ("passed" if c["passed"] else "REJECTED"))
-    print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}")
+    print(f"wrote {out / 'envmap.csv'}, {out / 'envmap_study.png'}"
+          + (f", {out / 'report.html'}" if args.report else ""))
 
 
 def _maps(text: str | None, default: list[str], extra: tuple[str, ...] = ()) -> list[str]:

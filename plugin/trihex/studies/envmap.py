@@ -78,11 +78,12 @@ def check_map(path: Path) -> dict:
 def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3, res: int = 96,
                  samplers=SAMPLERS, objects=tuple(OBJECTS), strategies=tuple(STRATEGIES),
                  bias_renders: int = 16, chi2_sets: int = 4096, progress: bool = True,
-                 bias_spps=(16,)) -> tuple[list[dict], dict, dict]:
+                 bias_spps=(16,), report: bool = False) -> tuple[list[dict], dict, dict]:
     """Render, measure, chart; returns the CSV rows, the bias check of trihex (a) and (b)
     per map, configuration and spp of ``bias_spps`` (z of the mean of ``bias_renders``
     renders with distinct render seeds) and the chi^2 test of (b)'s light pool per map
-    (64 samples x ``chi2_sets`` sets; 0 = none)."""
+    (64 samples x ``chi2_sets`` sets; 0 = none). ``report``: also ``report.html`` (the
+    seed-0 images at the spp nearest 16 beside the reference)."""
     import mitsuba as mi
     paths = {m: map_path(m) for m in maps}
     if mi.variant() is None:
@@ -92,12 +93,17 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
     rows: list[dict] = []
     load_seconds: dict[str, float] = {}                 # scene load (light pool) per map/spp
     total = len(maps) * len(objects) * len(strategies) * len(samplers) * len(spps) * seeds
+    shown_spp = min(spps, key=lambda v: abs(np.log2(v / 16)))
+    shown: dict = {}
     bar = tqdm(total=total, desc="envmap study", disable=not progress)
     for m in maps:
         for obj in objects:
             for strat in strategies:
                 params = {"envmap": str(paths[m]), **STRATEGIES[strat]}
                 ref = reference(out, OBJECTS[obj], res, progress, params=params)
+                if report:
+                    from trihex.studies.report import Shown
+                    shown[f"{m}/{obj}/{strat}"] = Shown(reference=ref, spp=shown_spp)
                 for sampler in samplers:
                     scene = None
                     for spp in spps:
@@ -117,6 +123,8 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
                             if not np.isfinite(img).all():
                                 raise rd.RenderError(f"{sampler} produced non-finite pixels on "
                                                      f"{m} ({obj}, {strat}, {spp} spp)")
+                            if report and k == 0 and spp == shown_spp:
+                                shown[f"{m}/{obj}/{strat}"].images[sampler] = img
                             rows.append({"map": m, "object": obj, "strategy": strat,
                                          "sampler": sampler, "spp": spp, "seed": k,
                                          "mse": float(np.mean((img - ref) ** 2)),
@@ -147,6 +155,11 @@ def envmap_study(out: Path, maps=MAPS, spps=(1, 4, 16, 64, 256), seeds: int = 3,
         "maps": stats, "bias": bias, "chi2": chi2, "load_seconds": load_seconds, "mean": summarize(
         [dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows])}, indent=1))
     chart(out, rows, maps, objects, strategies)
+    if report:
+        from trihex.studies.report import write_report
+        write_report(out, "trihex envmap study",
+                     [dict(r, scene=f"{r['map']}/{r['object']}/{r['strategy']}") for r in rows],
+                     ["envmap_study.png"], shown)
     return rows, bias, chi2
 
 

@@ -361,9 +361,10 @@ def _designated(sampler: str) -> bool:
 def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
           spp=16) -> dict:
     """z-scores of the mean of ``renders`` renders against each reference (see
-    ``bias_check``) for trihex (keyed by scene) and film mode (keyed 'SCENE|trihex-film',
+    ``bias_check``) for trihex (keyed by scene), film and pixel mode (keyed 'SCENE|trihex-film',
+    'SCENE|trihex-pixel';
     where the filter lets it run), cached in pixel_bias.json."""
-    jobs = [(spec, s) for s in ("trihex", rd.FILM_SAMPLER) if s in samplers
+    jobs = [(spec, s) for s in ("trihex", rd.FILM_SAMPLER, rd.PIXEL_SAMPLER) if s in samplers
             for spec in specs if not film_under_box(spec, s)]
     if renders <= 1 or not jobs:
         return {}
@@ -406,8 +407,10 @@ def bias_stats(imgs: np.ndarray, ref: np.ndarray, spp: int) -> dict:
 def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), seeds: int = 4,
               ref_spp: int | None = None, bias_renders: int = 16, images: bool = False,
               progress: bool = True, workers: int | None = None, scheduler: str | None = None,
-              target_mse: float | None = None, variant: str = rd.DEFAULT_VARIANT) -> Study:
-    """Render every cell not yet in the ledger, then write the CSV, summary and charts.
+              target_mse: float | None = None, variant: str = rd.DEFAULT_VARIANT,
+              report: bool = False) -> Study:
+    """Render every cell not yet in the ledger, then write the CSV, summary and charts
+    (``report``: and ``report.html``, which needs the images: ``images`` is implied).
 
     Phases (each on the backend, results in any order): the reference pilot (auto
     ``ref_spp``), the references, the cells (each appended to the ledger as it finishes),
@@ -416,6 +419,7 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
     """
     import drjit as dr
     rd.use_variant(variant)
+    images = images or report
     spps = [int(s) for s in spps]
     accepts = sampler_counts(samplers, spps)
     prints = {s: sampler_fingerprint(s) for s in samplers}
@@ -446,7 +450,7 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                             png = out / "images" / f"{spec.label}_{s}_{spp}spp.png"
                             if key in ledger.records:
                                 counts["done"] += 1
-                                if images and mark and not png.is_file():
+                                if images and mark and not png.with_suffix(".exr").is_file():
                                     extra.append((spec, s, spp, png))
                                 continue
                             todo.append((key, spec, s, spp, k, images and mark, png))
@@ -468,6 +472,7 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                 counts["rendered"] += 1
                 if res.get("image") is not None:
                     save_png(png, res["image"])
+                    write_exr(png.with_suffix(".exr"), res["image"])
                 bar.update(1)
             bar.close()
             if extra:
@@ -475,6 +480,7 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                          for spec, s, spp, _ in extra]
                 for i, (img, _) in be.run(cells.render_image, items):
                     save_png(extra[i][3], img)
+                    write_exr(extra[i][3].with_suffix(".exr"), img)
                     counts["image renders"] += 1
             bias = _bias(specs, refs, samplers, bias_renders, be, variant, out, progress,
                          counts)
@@ -523,11 +529,31 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
     write_atomic(out / "pixel_summary.json", json.dumps(summary, indent=1).encode())
     charts(out, rows, spectra, labels, time_label=f"seconds ({variant}, {backend_name}, "
            f"{threads} threads per render)", spectrum_spp=sspp)
+    if report:
+        _report(out, specs, samplers, rows, refs, sspp, summary)
     return Study(rows=rows, bias=bias, references=references, verdicts=verdicts,
                  cells=counts, backend=backend_name)
 
 
 CSV_COLUMNS = ["scene", "sampler", "spp", "seed", "mse", "seconds", "filter", "res", "ref_spp"]
+
+
+def _report(out: Path, specs, samplers, rows, refs, spp: int, summary: dict) -> None:
+    """report.html: the table, the charts, and per scene the seed-0 images at ``spp``."""
+    from trihex.studies.report import Shown, write_report
+    scenes = {}
+    for spec in specs:
+        shown = Shown(reference=refs[spec.label]["image"], spp=spp,
+                      about=f"{spec.filter} filter, {spec.res_tag}")
+        for s in samplers:
+            exr = out / "images" / f"{spec.label}_{s}_{spp}spp.exr"
+            if exr.is_file():
+                shown.images[s] = read_exr(exr)
+        scenes[spec.label] = shown
+    notes = list(summary["verdicts"].values()) + [
+        f"reference {k}: {v['sampler']} {v['spp']} spp, noise {v['noise']:.3g}"
+        for k, v in summary["references"].items() if v.get("noise") is not None]
+    write_report(out, "trihex pixel study", rows, ["pixel_study.png"], scenes, notes)
 
 
 def time_to_mse(points: list[tuple[float, float]], target: float) -> float | None:
