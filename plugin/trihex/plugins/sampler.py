@@ -31,10 +31,15 @@
      camera in RGB. (Default: none)
  * - mode
    - |string|
-   - ``pixel``: a trihex set per pixel in every dimension; ``film``: the film positions
-     (dimension 0) from one trihex set over the whole film, the other dimensions from
-     per-pixel sets sized to each pixel's share of it (see Film mode; JIT variants, a
-     non-box filter). (Default: ``pixel``)
+   - ``auto``: ``film`` where it is valid (JIT variant, sensor found, non-box filter,
+     camera-ray integrator), else ``pixel``; ``pixel``: a trihex set per pixel for the film
+     position; ``film``: the film positions (dimension 0) from one trihex set over the
+     whole film, the other dimensions from per-pixel sets sized to each pixel's share of it
+     (see Film mode). (Default: ``auto``)
+ * - dims
+   - |string|
+   - The dimensions after the film position: ``cmj``, correlated multi-jittered sets of
+     the pixel's count (``trihex.runtime.cmj``); ``trihex``, trihex sets. (Default: ``cmj``)
  * - film_width, film_height
    - |int|
    - The film's sample grid (crop size, plus twice the filter border with
