@@ -1,10 +1,11 @@
 """Bad input to every CLI command: one stderr line naming the problem, exit code 2, no output.
 
 Each case is (argv, fragment of the message); ``{d}`` is a folder of bad inputs, ``{o}`` the
-case's own (empty) working and output folder. The cases run in parallel once per module;
-each must fail before any real work: no render, point set, bank or table build, and a bounded
-peak resident memory (``workmeter.py``; a bound on work, not on time, so a loaded machine
-cannot fail it). A bug (any other exception) must keep its traceback.
+case's own (empty) working and output folder. The cases run once per module in a few
+parallel batches (``workmeter.py``: one process imports the command line, each case runs in
+a fork of it). Each must fail before any real work: no render, point set, bank or table
+build, and a bounded peak resident memory (a bound on work, not on time, so a loaded
+machine cannot fail it). A bug (any other exception) must keep its traceback.
 """
 from __future__ import annotations
 
@@ -13,7 +14,9 @@ import os
 import json
 import subprocess
 import sys
-from concurrent.futures import ProcessPoolExecutor
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
@@ -202,27 +205,36 @@ def _files(folder: Path) -> set[Path]:
     return {p for p in folder.rglob("*") if p.is_file()}
 
 
-def _run_case(index: int, d: str, o: str, log: str) -> tuple[subprocess.CompletedProcess, dict]:
-    """Run one case in folder ``o``; returns its result and the work it did (workmeter.py),
-    written to ``log`` outside the case's folder."""
-    argv = [a.format(d=d, o=o) for a in CASES[index][0]]
-    res = subprocess.run([sys.executable, str(METER), *argv], capture_output=True, text=True,
-                         cwd=o, env={**os.environ, "TRIHEX_WORKMETER": log})
-    return res, json.loads(Path(log).read_text())
+def _run_batch(batch: list[dict]) -> None:
+    """Run the cases of one batch through workmeter.py (one process, a fork per case)."""
+    fd, path = tempfile.mkstemp(suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(batch, f)
+    try:
+        subprocess.run([sys.executable, str(METER), path], check=True)
+    finally:
+        os.unlink(path)
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    """Every case run once, in parallel: ({index: (result, work, folder)}, inputs)."""
+    """Every case run once, in parallel batches: ({index: (result, work, folder)}, inputs)."""
     d = tmp_path_factory.mktemp("inputs")
     _make_inputs(d)
     before = _files(d)
     folders = [tmp_path_factory.mktemp(f"case{i:02d}") for i in range(len(CASES))]
     logs = tmp_path_factory.mktemp("work")
-    with ProcessPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        runs = pool.map(_run_case, range(len(CASES)), [str(d)] * len(CASES), map(str, folders),
-                        [str(logs / f"{i}.json") for i in range(len(CASES))])
-        out = {i: (res, work, folders[i]) for i, (res, work) in enumerate(runs)}
+    cases = [{"argv": [a.format(d=d, o=folders[i]) for a in argv], "cwd": str(folders[i]),
+              "log": str(logs / f"{i}.json")} for i, (argv, _) in enumerate(CASES)]
+    workers = max(1, min(4, os.cpu_count() or 2))
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(_run_batch, [cases[k::workers] for k in range(workers)]))
+    out = {}
+    for i, case in enumerate(cases):
+        rec = json.loads(Path(case["log"]).read_text())
+        res = SimpleNamespace(returncode=rec["returncode"], stdout=rec["stdout"],
+                              stderr=rec["stderr"])
+        out[i] = (res, rec, folders[i])
     assert _files(d) == before, "a failed command wrote into the inputs folder"
     return out, d
 
