@@ -25,18 +25,27 @@ def publish(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def write_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write bytes to path through a temp file in the same directory and a rename."""
+def write_with(path: str | os.PathLike, write) -> None:
+    """``write(tmp)`` a temp file beside ``path`` (with its suffix, for writers that choose
+    the format by it), then rename it into place; no file is left if ``write`` fails."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        write(tmp)
         publish(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def write_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write bytes to path through a temp file in the same directory and a rename."""
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+    write_with(path, write)
 
 
 def save_npy(path: str | os.PathLike, array: np.ndarray) -> None:

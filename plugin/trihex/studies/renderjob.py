@@ -18,17 +18,15 @@ both atomically.
 from __future__ import annotations
 
 import copy
-import os
 import re
 import resource
-import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from trihex.fileio import publish
+from trihex.fileio import write_with
 from trihex.studies.render import BUILTIN_SAMPLERS, RenderError
 from trihex.studies.scenefile import (_absolute_paths, _film, _parse, _resolver, _set_int,
                                       choose_sensor, mitsuba_message)
@@ -197,19 +195,6 @@ def render_job(job: Job, seed: int = 0, progress: bool = True) -> tuple[np.ndarr
     return (acc / job.passes).astype(np.float32), names
 
 
-def _write(path: Path, bitmap) -> None:
-    """``bitmap`` written to ``path`` through a temp file beside it and a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        bitmap.write(tmp)
-        publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def srgb_preview(image: np.ndarray) -> np.ndarray:
     """An 8-bit sRGB image of the first three channels (one channel: grey), clipped to [0, 1]."""
     rgb = image[..., :3] if image.shape[-1] >= 3 else np.repeat(image[..., :1], 3, axis=-1)
@@ -228,8 +213,9 @@ def write_outputs(image: np.ndarray, names: list[str], exr: Path) -> Path:
         full = mi.Bitmap(np.ascontiguousarray(image), fmt, names)
     else:
         full = mi.Bitmap(np.ascontiguousarray(image), fmt)
-    _write(exr, full)
-    _write(png, mi.Bitmap(np.ascontiguousarray(srgb_preview(image)), mi.Bitmap.PixelFormat.RGB))
+    write_with(exr, full.write)
+    preview = mi.Bitmap(np.ascontiguousarray(srgb_preview(image)), mi.Bitmap.PixelFormat.RGB)
+    write_with(png, preview.write)
     return png
 
 
