@@ -1,5 +1,7 @@
 """Environment lighting where methods fail: (a) trihex through envmap, (b) trihex_envmap."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -123,3 +125,6 @@ def test06_tiny_envmap_study(tmp_path):
                                     for o in ("diffuse", "glossy") for s in ("emitter", "mis")}
     assert (out / "envmap_study.png").stat().st_size > 10_000
     assert summary["chi2"]["studio"]["passed"] and summary["chi2"]["studio"]["sets"] == 256
+    page = (out / "report.html").read_text()                 # the report, on by default
+    assert page.count("<h2>studio/") == 4 and "trihex_envmap" in page
+    assert all((out / src).is_file() for src in re.findall(r"<img src='([^']+)'", page))

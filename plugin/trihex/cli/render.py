@@ -40,7 +40,7 @@ def add_render(sub) -> None:
     p.add_argument("--sensor", help="the sensor to render, by id or index, when there are several")
     p.add_argument("--passes", type=positive_int,
                    help="independent passes of spp/passes samples, averaged (default: by "
-                   "size, at most 2^25 lanes a pass)")
+                   "size, at most 2^27 lanes a pass)")
     p.add_argument("-D", dest="defines", action="append", default=[], metavar="NAME=VALUE",
                    help="set the scene parameter $NAME (as 'mitsuba -D'); repeatable")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

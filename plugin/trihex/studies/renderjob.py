@@ -33,8 +33,10 @@ from trihex.studies.scenefile import (_absolute_paths, _film, _parse, _resolver,
 
 #: Samplers ``trihex render`` takes: trihex, the scene's own, or Mitsuba's.
 SAMPLERS = ("trihex", "keep") + BUILTIN_SAMPLERS
-#: Lanes (pixels x samples) of one pass when the pass count is automatic: 2^25 = 1080p at 16 spp.
-PASS_LANES = 1 << 25
+#: Lanes (pixels x samples) of one pass when the pass count is automatic: 2^27, 1080p at 64
+#: spp (film mode holds 2 bytes a lane; Mitsuba's splat is cheaper per lane with more
+#: samples per pixel and pass: 1080p, 4 passes of 4 spp 1.3 s each against 2.6 s for 16 spp).
+PASS_LANES = 1 << 27
 MAX_SPP = 1 << 20
 MAX_PIXELS = 1 << 27                   # 16k x 8k
 
