@@ -26,8 +26,8 @@ enough, offsets read in the column of its kept count), with three changes:
   the last descent step runs on a few threads, each block of grandparents with its own
   tie-break stream); their children are built band of rows by band (at most
   ``BAND_POINTS`` points at a time, on the threads), as one 32-bit word a point (pixel in
-  the band, then the position), sorted by value (a pixel's points come ordered by
-  position), and leave as 2 bytes a point into one aligned output (``FilmSet.words``): the
+  the band, then the position), grouped by pixel (a stable radix sort of the pixel: a
+  pixel's points keep the parents' order), and leave as 2 bytes a point into one aligned output (``FilmSet.words``): the
   position inside its pixel in 1/256 (the sampler adds a uniform jitter inside the 1/256
   cell, so the quantization moves no density); ``start`` (the first point of every pixel)
   and ``hint`` (the pixel of every lane pixel's first lane) locate them. Parents are sorted
@@ -395,14 +395,14 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
     if n_int + len(bpts) != n:
         raise AssertionError(f"film set: {n_int + len(bpts)} points, expected {n}")
     # interior parents per kept count, by anchor y (their children lie within reach_px of
-    # the anchor): (table rows, 256 x, 256 y) sorted by y. The words come out sorted by
-    # value, so the parents' order (an unstable sort's ties included) does not show.
+    # the anchor): (table rows, 256 x, 256 y) sorted by y, stably (a pixel's points keep
+    # the parents' order, so it is the same on every machine).
     groups = []
     for j in (0, 1):
         keep = np.flatnonzero(sel_i == bool(j)) if s0 + j > 0 else np.zeros(0, np.int64)
         ay = par.i_base.imag[keep].astype(np.float32)
         ay *= np.float32(256)
-        order = np.argsort(ay)
+        order = np.argsort(ay, kind="stable")
         keep = keep[order]
         groups.append((par.i_row[keep],
                        (par.i_base.real[keep].astype(np.float32) * np.float32(256))[:, None],
@@ -468,8 +468,9 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
 
     def one_band(y0: int) -> np.ndarray:
         """The sort words of the points of rows y0 .. y0 + band - 1 (their low 16 bits: the
-        in-pixel position), sorted by value in one SIMD sort (a pixel's points stay
-        together, ordered by position); fills their pixels' counts. The interior parents
+        in-pixel position), grouped by pixel (one stable radix sort of the 16-bit pixel in
+        the band; a 64-bit sort of the words when a band holds more pixels); fills their
+        pixels' counts. The interior parents
         near the band go through ``words`` in chunks, so only 4 bytes a point stay; those
         whose children all lie in the band skip its row test."""
         y1 = min(h, y0 + band)
@@ -492,9 +493,14 @@ def _assemble(par: _Parents, pos: _Positions, a_px: complex, reach_px: float, s0
                     parts.append(words(y.ravel(), x.ravel(), y0, y1, dtype, edge))
         word = np.concatenate(parts)
         del parts
-        word.sort()
-        first = np.searchsorted(word, np.arange(npix, dtype=dtype) << 16)
-        counts[y0 * w:y1 * w] = np.diff(np.append(first, len(word)))
+        if dtype == np.uint32:          # pixels in 16 bits: a radix sort by pixel alone
+            pix = (word >> 16).astype(np.uint16)
+            word = word[np.argsort(pix, kind="stable")]
+            counts[y0 * w:y1 * w] = np.bincount(pix, minlength=npix)
+        else:
+            word.sort()
+            first = np.searchsorted(word, np.arange(npix, dtype=dtype) << 16)
+            counts[y0 * w:y1 * w] = np.diff(np.append(first, len(word)))
         return word
 
     lanes = 0
