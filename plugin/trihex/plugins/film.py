@@ -62,7 +62,7 @@ from trihex.runtime.uniform import UNIFORM_C, _NEED, _levels
 #: Subdivision levels added above the runtime's root (see film_set).
 ROOT_LEVELS = 1
 #: Points per band of rows in the final assembly (its sort words: 4 bytes a point).
-BAND_POINTS = 1 << 21
+BAND_POINTS = 1 << 20
 #: Interior parents turned into words at once within a band (bounds the float transients).
 _CHUNK_PARENTS = 1 << 12
 #: Threads assembling bands (numpy releases the GIL in the per-point work).
