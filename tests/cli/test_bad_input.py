@@ -63,6 +63,7 @@ CASES = [
     (["render", "{d}/ok.xml", "--mode", "bogus"], "unknown --mode 'bogus'"),
     (["render", "{d}/ok.xml", "--sampler", "multijitter", "--mode", "film"],
      "it needs --sampler trihex"),
+    (["render", "{d}/ok.xml", "--dims", "sobol"], "unknown --dims 'sobol'; valid: cmj, trihex"),
     (["render", "{d}/ok.xml", "--passes", "3", "--spp", "16", "-o", "{o}/x.exr"],
      "--passes 3 does not divide the 16 samples per pixel"),
     # sample

@@ -30,8 +30,10 @@ def add_render(sub) -> None:
     p.add_argument("--sampler", default="trihex",
                    help="trihex (default), keep (the file's sampler) or a Mitsuba sampler: "
                    "independent, stratified, multijitter, orthogonal, ldsampler")
-    p.add_argument("--mode", help="the trihex sampler's mode (pixel, film; default: the "
-                   "sampler's)")
+    p.add_argument("--mode", help="the trihex sampler's mode: auto (default: film mode where "
+                   "the filter allows), pixel, film")
+    p.add_argument("--dims", help="the trihex sampler's later dimensions: cmj (default), "
+                   "trihex")
     p.add_argument("--adaptive", action="store_true",
                    help="adaptive film sampling (trihex_adaptive integrator)")
     p.add_argument("--res", type=resolution, metavar="WxH", help="film size (default: the file's)")
@@ -48,15 +50,20 @@ def add_render(sub) -> None:
 
 
 def run_render(args) -> None:
-    from trihex.plugins.sampler import MODES
+    from trihex.plugins.sampler import DIMS, MODES
     from trihex.resources import scenes_dir
     from trihex.studies.render import DEFAULT_VARIANT
     from trihex.studies.renderjob import parse_defines
     if args.adaptive:
         raise TrihexError("--adaptive needs the trihex_adaptive integrator, which this "
                           "version does not have yet; render without --adaptive")
-    if args.mode is not None and args.mode not in MODES:
-        raise TrihexError(f"unknown --mode '{args.mode}'; valid: {', '.join(MODES)}")
+    props = {}
+    for name, valid in (("mode", MODES), ("dims", DIMS)):
+        value = getattr(args, name)
+        if value is not None and value not in valid:
+            raise TrihexError(f"unknown --{name} '{value}'; valid: {', '.join(valid)}")
+        if value is not None:
+            props[name] = value
     if args.res is not None and args.res[1] is None:
         raise TrihexError(f"--res expects WxH, got {args.res[0]}")
     params = parse_defines(args.defines)
@@ -83,7 +90,7 @@ def run_render(args) -> None:
     use_variant(args.variant or DEFAULT_VARIANT)
     if note:
         print(note)
-    job = load_job(path, spp=args.spp, sampler=args.sampler, mode=args.mode, params=params,
+    job = load_job(path, spp=args.spp, sampler=args.sampler, props=props, params=params,
                    sensor=args.sensor, res=args.res, passes=args.passes)
     t = time.perf_counter()
     image, names = render_job(job, args.seed, progress=not args.quiet)

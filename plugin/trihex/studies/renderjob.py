@@ -10,7 +10,7 @@ both atomically.
 ================  ==================================================================
 ``spp``           samples per pixel in all (None: the file's ``sample_count``)
 ``sampler``       ``trihex``, ``keep`` or a Mitsuba sampler name
-``mode``          the trihex sampler's ``mode`` (None: its default)
+``props``         the trihex sampler's string properties (``mode``, ``dims``)
 ``params``        values of the scene's ``$name`` parameters (``mitsuba -D``)
 ``passes``        number of passes (None: by the lane budget ``PASS_LANES``)
 ================  ==================================================================
@@ -77,10 +77,12 @@ def _spp_of(sampler: ET.Element | None) -> ET.Element | None:
         (c for c in sampler if c.get("name") == "sample_count"), None)
 
 
-def set_sampler(sensor: ET.Element, kind: str, spp: int | None, mode: str | None) -> None:
+def set_sampler(sensor: ET.Element, kind: str, spp: int | None, props: dict | None = None
+                ) -> None:
     """Give ``sensor`` the sampler ``kind`` (``keep``: its own) with ``spp`` samples per pixel
-    (None: the file's ``sample_count``, which may be a ``$`` parameter) and the trihex
-    ``mode``. The old sampler's other properties stay when its type is kept."""
+    (None: the file's ``sample_count``, which may be a ``$`` parameter) and the string
+    properties ``props``. The old sampler's other properties stay when its type is kept."""
+    props = props or {}
     old = next((c for c in sensor if c.tag == "sampler"), None)
     if kind == "keep":
         if old is None:
@@ -97,25 +99,25 @@ def set_sampler(sensor: ET.Element, kind: str, spp: int | None, mode: str | None
         new.append(copy.deepcopy(count))
     if old is not None and old.get("type") == kind:
         new.extend(copy.deepcopy(c) for c in old
-                   if c.get("name") not in ("sample_count", "mode"))
-    if mode is not None:
-        ET.SubElement(new, "string", name="mode", value=mode)
+                   if c.get("name") not in ("sample_count", *props))
+    for name, value in props.items():
+        ET.SubElement(new, "string", name=name, value=value)
     index = list(sensor).index(old) if old is not None else 0
     if old is not None:
         sensor.remove(old)
     sensor.insert(index, new)
 
 
-def load_job(path: Path, *, spp: int | None, sampler: str, mode: str | None = None,
+def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = None,
              params: dict | None = None, sensor: str | None = None,
              res: tuple[int, int] | None = None, passes: int | None = None) -> Job:
     """Parse, edit and load the scene (every error one line); a :class:`Job`."""
     import mitsuba as mi
     if sampler not in SAMPLERS:
         raise RenderError(f"unknown sampler '{sampler}'; valid: {', '.join(SAMPLERS)}")
-    if mode is not None and sampler != "trihex":
-        raise RenderError(f"--mode sets the trihex sampler's mode; it needs --sampler trihex "
-                          f"(got '{sampler}')")
+    if props and sampler != "trihex":
+        raise RenderError(f"--{next(iter(props))} sets a trihex sampler property; it needs "
+                          f"--sampler trihex (got '{sampler}')")
     if spp is not None and not 1 <= spp <= MAX_SPP:
         raise RenderError(f"--spp must be in [1, {MAX_SPP}], got {spp}")
     root = _parse(path)
@@ -125,7 +127,7 @@ def load_job(path: Path, *, spp: int | None, sampler: str, mode: str | None = No
     if unknown:
         raise RenderError(f"-D {unknown[0]}: scene {path} has no ${unknown[0]} parameter")
     chosen = choose_sensor(root, path, sensor)
-    set_sampler(chosen, sampler, spp, mode)
+    set_sampler(chosen, sampler, spp, props)
     if res is not None:
         film = _film(chosen, path, True)
         _set_int(film, "width", res[0])
@@ -155,12 +157,16 @@ def load_job(path: Path, *, spp: int | None, sampler: str, mode: str | None = No
 
 
 def sampler_name(sampler) -> str:
-    """'trihex (mode film)', 'multijitter': the sampler's plugin name (and trihex mode)."""
+    """'trihex (mode film)', 'multijitter': the sampler's plugin name (and the trihex
+    sampler's mode, and its dims unless the default)."""
     text = str(sampler)
     m = re.match(r"(\w+?)Sampler", text)
     name = m.group(1).lower() if m else text.split("[")[0]
     mode = re.search(r"mode='([^']*)'", text)
-    return name + (f" (mode {mode.group(1)})" if mode else "")
+    dims = re.search(r"dims='([^']*)'", text)
+    extra = (f"mode {mode.group(1)}" if mode else "") + \
+        (f", dims {dims.group(1)}" if dims and dims.group(1) != "cmj" else "")
+    return name + (f" ({extra})" if extra else "")
 
 
 def plan_passes(pixels: int, spp: int, lanes: int = PASS_LANES) -> int:
