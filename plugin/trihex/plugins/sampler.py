@@ -49,99 +49,28 @@
      sampler cannot find its sensor; in film mode they must match the sensor's grid when
      it is found. (Default: found from the calling Python frames)
 
-Design (padded-sampler style, like Mitsuba's ``stratified``/``ldsampler``):
+How it samples (the design, with its measurements, is in docs/design.md, "The trihex
+sampler"):
 
-* A **bank** of ``sets`` trihex point sets of exactly ``sample_count`` points each (distinct
-  random placements of the tiling, built once per configuration in ``seed()`` and cached
-  in the process) is uploaded as one flat JIT array. By default (``projections =
-  'stratified'``) each set's coordinates are replaced by their rank midpoints, so both 1D
-  projections are stratified like multijitter's while the 2D arrangement is kept; sets are
-  picked among several placements for a low toroidal edge energy (see ``point_bank``).
-* ``next_2d`` for sample s of a pixel (lane l = pixel * spp + s in a single pass; see
-  Passes) and dimension d hashes (render key, pixel, set epoch, d) with TEA into a set
-  index, a sample permutation seed and a Cranley-Patterson shift, and returns point
-  ``permute_kensler(s)`` of that set shifted modulo 1. Every pixel thus
-  sees a full set in every dimension, decorrelated across pixels and dimensions; the
-  uniform toroidal shift makes every individual sample exactly uniform (unbiased
-  estimators) whatever the set.
-* ``next_1d`` is a stratified 1D set in the same spirit: (permuted stratum + jitter) / spp.
-* ``emitter_slots`` (e.g. "1": the sample dimensions that feed ``trihex_envmap``, counting
-  every next_1d and next_2d call of a sample from 0; ``direct`` with a pinhole camera in RGB:
-  0 = film position, 1 = emitter): there ``next_2d`` returns a slot code, x = (k spp
-  + permuted sample index + 1/2) / (K spp) for the k-th of K listed dimensions and y one
-  uniform value per pixel and pass, so the emitter gives the pixel's K spp calls distinct
-  slots of one light-sample set (see ``trihex.plugins.envmap``).
-* All heavy work is in ``seed()`` / ``set_sample_count()``; ``next_*`` are pure gathers and
-  hashes (no evaluation), seeds are opaque (re-seeding does not recompile), ``clone()``
-  copies the counters and shares the immutable bank.
-
-Passes (JIT variants). Mitsuba seeds once with a wavefront of W H spw lanes (spw samples per
-pixel and pass; ``set_samples_per_wavefront`` is not visible from Python) and calls
-``advance()`` between the spp / spw passes (the integrator's ``samples_per_pass``, or
-automatically beyond 2^32 lanes); lane l is pixel l // spw. The sampler takes the film's
-sample grid W x H from ``film_width``/``film_height`` or from the sensor that owns it among
-the calling Python frames' locals (``trihex.plugins.filmsize``; the full film for an adjoint
-integrator such as ``ptracer``), so spw = wavefront / (W H);
-without a film, spw = wavefront if wavefront < spp (one pixel per wavefront, as in Mitsuba's
-sampler tests), else spp. With chunks = spp / spw, pass p gives lane l sample index
-(p mod chunks) spw + l mod spw of set epoch p div chunks: the passes of a pixel together
-visit one full set, the samples of a single-pass render. A one-lane wavefront (``mi.render``
-re-seeds so after rendering) is one sample. Layouts that cannot be honoured raise a
-PluginError instead of rendering a wrong image: a wavefront that is not a multiple of the
-film's pixel count, spp not a multiple of spw, and ``advance()`` after seeding a wavefront
->= spp whose film is unknown (a multi-pass render whose pass size cannot be told).
-
-Film mode (``mode = 'film'``, JIT variants). Mitsuba traces lane l at pixel l // spw plus
-the first ``next_2d`` of the sample, and with any filter but the box splats the sample where
-the ray went, so the sampler may place a lane's ray anywhere on the film: the image sees
-only the set of all film positions, not which lane traced which. Per render seed and pass,
-``seed()`` / ``advance()`` draw one trihex set of exactly W H spw points over the sample
-grid W x H (``trihex.plugins.film``: non-square films without distortion, exact count
-without a position bias), sorted by pixel; lane l gets point l, and its first ``next_2d``
-(dimension 0, the film position) returns point - (pixel l // spw), which may lie well outside
-[0, 1)^2: points go to lanes in row-major order of their pixels while the pixels' counts
-vary, so a lane's point drifts from its pixel along the row (at 64 spp 85 % of the points lie
-in their lane's pixel, at 4 spp 11 %, 75 % within 3 pixels) and at a row's end sits in the
-next row. No per-pixel window, no cut, no toroidal wrap: the film dimension is one
-stationary blue-noise set.
-
-* **The other dimensions** keep per-pixel trihex sets, but of the pixel the lane's film
-  point lies in: pixel q holding n_q points (n_q varies around spw) gives its points ranks
-  0 .. n_q - 1 (by their position in the pixel), and rank r draws point r of a bank set of
-  exactly n_q points, shifted as in pixel mode, or stratum r of a random permutation of
-  0 .. n_q - 1 (``next_1d``). The banks hold every size the film set needs, with a quarter of
-  ``sets`` each (``film_sets``), each set's points in a random order and a random
-  permutation per set (``film_bank``), cached like the main bank: the set, chosen per pixel
-  and dimension, stands in for a per-lane permutation. So every pixel holds complete
-  stratified sets in every dimension, as in pixel mode. (Keying them by the lane's pixel,
-  whose film point may lie pixels away, gave 1.49x multijitter's MSE on ``direct_area`` at
-  64 spp with a Gaussian filter; these sets 1.02-1.23x, pixel mode 1.05-1.26x.)
-* **Cost.** Per lane, once per pass: 2 bytes (the point's position in its pixel, 1/256 plus
-  a hashed jitter inside the cell), per pixel 8 bytes (``start``, ``hint``); lane l finds its
-  pixel from the hint with a short symbolic loop, and the film offset, pixel, rank, count and
-  bank offset are computed once per lane (attributes that the integrators' loops carry as
-  state); a later dimension costs what it costs in pixel mode, less its permutation. The set
-  is built in numpy on the host in bands of rows, on a few threads (some 17 ns of CPU a
-  point), into one buffer that the JIT array reads in place.
-* **Box filter**: Mitsuba credits every sample to its lane's own pixel, so film positions
-  outside it would bias the image; film mode then falls back to the per-pixel sets for that
-  render with a warning (``str()`` shows ``mode='film (per-pixel: box filter)'``), as it
-  does for adjoint integrators (``ptracer``), whose dimension 0 is no film position. When
-  the sensor is not found (``film_width``/``film_height`` given, a blind
-  ``integrator.render``), the filter cannot be checked (``'film (filter unchecked)'``) and
-  the properties are trusted as they are in pixel mode.
-* A wavefront that does not fit the film (the properties or the found sensor) raises a
-  PluginError, as in pixel mode; so does film mode with no film known, and properties that
-  disagree with the found sensor's grid. Several passes (``advance()``) each draw a fresh
-  film set of W H spw points and fresh per-pixel sets (passes do not share one set). The
-  film dimension is the first ``next_2d`` after ``seed()`` / ``advance()`` in program order
-  (Mitsuba's camera sample); ``mi.render``'s closing ``seed(0, 1)`` drops the film state.
-
-Scalar variants render per pixel (one pixel per seed, no wavefront): ``mode = 'film'`` gives
-the per-pixel sets there, exactly as ``pixel``.
-
-In scalar variants the renderer seeds once per pixel and calls ``advance()`` per sample, so
-the sample index is the advance counter instead of the lane.
+* **The film position** (the first ``next_2d`` after ``seed()``/``advance()``: Mitsuba's
+  camera sample). Film mode: one exact-count trihex set of W H spw points over the sample
+  grid, per render seed and pass (``trihex.plugins.film``), sorted by pixel; lane l gets
+  point l, returned relative to the lane's pixel, so it may lie outside [0, 1)^2 (only a
+  non-box filter splats it where it went). Per-pixel mode: point ``permute_kensler(s)`` of
+  a bank set of exactly spp points, chosen and toroidally shifted per pixel and dimension.
+* **The later dimensions** are drawn per pixel: in film mode per the pixel that the film
+  point lies in, for that pixel's count n_q. ``dims='cmj'``: correlated multi-jittered sets
+  (Kensler's formula per pixel; in film mode a bank of exactly-n_q-point strata, shifted
+  cyclically and jittered); ``dims='trihex'``: trihex bank sets. ``next_1d`` is a permuted
+  stratified set. Every sample is exactly uniform, so estimators are unbiased.
+* **Passes** (JIT variants). Lane l is pixel l // spw, spw = wavefront / (W H) with the
+  film found from the sensor among the calling frames (or ``film_width``/``film_height``);
+  in pixel mode the passes of a pixel visit one set, in film mode each pass draws its own
+  film set. A layout the sampler cannot honour raises a PluginError, never a wrong image.
+* **Cost.** All heavy work is in ``seed()``/``set_sample_count()``/``advance()``;
+  ``next_*`` are hashes and gathers, seeds are opaque (no recompiles), ``clone()`` shares
+  the immutable banks. Scalar variants render per pixel (the sample index is the advance
+  counter).
 """
 from __future__ import annotations
 
