@@ -77,3 +77,54 @@ def test04_passes_average_to_the_single_pass_image(tmp_path):
     sigma = np.std(single - a) / np.sqrt(a.size)
     assert abs(a.mean() - b.mean()) < 6 * sigma + 1e-6
     assert not np.array_equal(a, b)
+    # each pass rendered its 16 spp: four passes are as close to one 64-spp render as two
+    # 64-spp renders are (about 2 v64), not as a 16-spp render is (about 5 v64)
+    assert ((b - a) ** 2).mean() < 0.7 * ((single - a) ** 2).mean()
+
+
+AOV_SCENE = """<scene version="3.0.0">
+    <integrator type="aov">
+        <string name="aovs" value="dd.y:depth,nn:sh_normal"/>
+        <integrator type="path"><integer name="max_depth" value="3"/></integrator>
+    </integrator>
+    <sensor type="perspective">
+        <transform name="to_world"><lookat origin="0, 0, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="4"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="20"/><integer name="height" value="10"/></film>
+    </sensor>
+    <shape type="sphere"><bsdf type="diffuse"/></shape>
+    <emitter type="constant"/>
+</scene>
+"""
+
+
+def test05_aovs_keep_their_channels(tmp_path):
+    """The nested integrator's AOVs reach the EXR under the film's channel names, in two
+    passes as in one."""
+    (tmp_path / "aov.xml").write_text(AOV_SCENE)
+    for passes in ("1", "2"):
+        res = run("render", "aov.xml", "--passes", passes, "-o", f"a{passes}.exr", "--quiet",
+                  cwd=tmp_path)
+        assert _summary(res).group(2, 3, 5) == ("20", "10", passes)
+        import OpenEXR
+        with OpenEXR.File(str(tmp_path / f"a{passes}.exr")) as f:
+            names = set(f.channels())
+        assert {"RGB", "dd.y.T", "nn.X", "nn.Y", "nn.Z"} <= names, names  # as the film's
+        d = _exr(tmp_path / f"a{passes}.exr")["dd.y.T"]
+        assert np.isfinite(d).all() and d.max() > 1.0          # the sphere's distance, not colour
+
+
+def test06_a_sampler_error_at_render_time_is_one_line(tmp_path):
+    """The file's own trihex sampler with film properties that the new --res contradicts:
+    the sampler refuses in seed(), inside mi.render; the CLI says so in one line, exit 2,
+    and writes nothing."""
+    from helpers import one_line_error
+    xml = (scenes_dir() / "direct_area.xml").read_text().replace(
+        '<sampler type="$sampler">', '<sampler type="trihex"><integer name="film_width" '
+        'value="128"/><integer name="film_height" value="128"/>')
+    (tmp_path / "s.xml").write_text(xml)
+    res = run("render", "s.xml", "--res", "5x5", "-D", "filter=gaussian", "-o", "x.exr",
+              cwd=tmp_path)
+    one_line_error(res)
+    assert "do not match the sensor's sample grid" in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.xml"]

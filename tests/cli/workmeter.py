@@ -18,6 +18,7 @@ import os
 import resource
 import sys
 import tempfile
+import threading
 
 #: (file name suffix, function name) of the functions that do a command's work.
 WORK = {
@@ -46,6 +47,7 @@ def _child(argv: list[str], log: str, out_fd: int, err_fd: int) -> int:
     os.dup2(out_fd, 1)
     os.dup2(err_fd, 2)
     sys.setprofile(profile)
+    threading.setprofile(profile)             # work started on a thread counts too
     try:
         from trihex.cli.main import main as cli
         code = cli(argv)
@@ -57,6 +59,7 @@ def _child(argv: list[str], log: str, out_fd: int, err_fd: int) -> int:
         code = 1
     finally:
         sys.setprofile(None)
+        threading.setprofile(None)
         sys.stdout.flush()
         sys.stderr.flush()
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024

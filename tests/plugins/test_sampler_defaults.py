@@ -173,3 +173,22 @@ def test09_film_mode_passes_match_one_pass_statistically(llvm):
     assert 0.6 < mse4 / mse1 < 1.7, (mse1, mse4)
     sigma = np.sqrt(((one - ref) ** 2).mean() / one[0].size * 2)
     assert abs(one.mean() - four.mean()) < 5 * sigma
+
+
+@llvm_only
+@pytest.mark.parametrize("mode", ["pixel", "film"])
+def test10_cmj_samples_are_uniform_across_pixels(llvm, mode):
+    """A fixed lane of every pixel (pixel mode: sample 0; film mode: each pixel's first
+    lane) in a later dimension: uniform over [0, 1)^2 across 64 x 64 pixels (chi^2 over
+    8 x 8 cells), so the per-pixel randomization is not constant."""
+    from scipy.stats import chi2
+    w = h = 64
+    spp = 4
+    s = mi.load_dict({"type": "trihex", "sample_count": spp, "mode": mode,
+                      "film_width": w, "film_height": h})
+    s.seed(5, w * h * spp)
+    s.next_2d()
+    v = np.array(s.next_2d())[:, ::spp]
+    cells = np.histogram2d(v[0], v[1], bins=8, range=[[0, 1], [0, 1]])[0].ravel()
+    e = cells.sum() / cells.size
+    assert ((cells - e) ** 2 / e).sum() < chi2.ppf(0.999, cells.size - 1)

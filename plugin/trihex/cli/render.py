@@ -37,7 +37,7 @@ def add_render(sub) -> None:
     p.add_argument("--adaptive", action="store_true",
                    help="adaptive film sampling (trihex_adaptive integrator)")
     p.add_argument("--res", type=resolution, metavar="WxH", help="film size (default: the file's)")
-    p.add_argument("--seed", type=int, default=0, help="render seed (mi.render's; default 0)")
+    p.add_argument("--seed", type=int, default=0, help="render seed (mi.render's for the first pass; default 0)")
     p.add_argument("--variant", default=None, help="Mitsuba variant (default llvm_ad_rgb)")
     p.add_argument("--sensor", help="the sensor to render, by id or index, when there are several")
     p.add_argument("--passes", type=positive_int,

@@ -254,10 +254,10 @@ def make_sampler_class(mi, dr):
             whether film mode is on for it (module docs, Film mode)."""
             spp = self.sample_count()
             found = find_sensor_film(self)
-            if (self.mode == "film" and wavefront > 1 and found is not None
+            if (self.mode != "pixel" and wavefront > 1 and found is not None
                     and self.film_prop is not None and not found.adjoint
                     and found.grid != self.film_prop):
-                raise _error(f"mode 'film': the properties film_width x film_height = "
+                raise _error(f"mode '{self.mode}': the properties film_width x film_height = "
                              f"{self.film_prop[0]}x{self.film_prop[1]} do not match the "
                              f"sensor's sample grid {found.grid[0]}x{found.grid[1]} (crop "
                              "size, plus twice the filter border with sample_border)")

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from trihex.errors import TrihexError
 from trihex.fileio import write_with
 from trihex.studies.render import BUILTIN_SAMPLERS, RenderError
 from trihex.studies.scenefile import (_absolute_paths, _film, _parse, _resolver, _set_int,
@@ -123,7 +124,7 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
     root = _parse(path)
     text = path.read_text(errors="replace")
     params = dict(params or {})
-    unknown = [k for k in params if f"${k}" not in text]
+    unknown = [k for k in params if not _uses(text, k)]
     if unknown:
         raise RenderError(f"-D {unknown[0]}: scene {path} has no ${unknown[0]} parameter")
     chosen = choose_sensor(root, path, sensor)
@@ -134,7 +135,7 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
         _set_int(film, "height", res[1])
     _absolute_paths(root, path.parent)
     xml = ET.tostring(root, encoding="unicode")
-    used = {k: v for k, v in params.items() if f"${k}" in xml}   # the replaced sampler's go
+    used = {k: v for k, v in params.items() if _uses(xml, k)}   # the replaced sampler's go
     _resolver(str(path.parent))
     try:
         scene = mi.load_string(xml, **used)
@@ -162,11 +163,17 @@ def sampler_name(sampler) -> str:
     text = str(sampler)
     m = re.match(r"(\w+?)Sampler", text)
     name = m.group(1).lower() if m else text.split("[")[0]
+    name = {"lowdiscrepancy": "ldsampler"}.get(name, name)
     mode = re.search(r"mode='([^']*)'", text)
     dims = re.search(r"dims='([^']*)'", text)
     extra = (f"mode {mode.group(1)}" if mode else "") + \
         (f", dims {dims.group(1)}" if dims and dims.group(1) != "cmj" else "")
     return name + (f" ({extra})" if extra else "")
+
+
+def _uses(text: str, name: str) -> bool:
+    """Whether scene text uses the parameter ``$name`` (not a longer name starting so)."""
+    return re.search(r"\$" + re.escape(name) + r"(?![A-Za-z0-9_])", text) is not None
 
 
 def plan_passes(pixels: int, spp: int, lanes: int = PASS_LANES) -> int:
@@ -178,8 +185,11 @@ def plan_passes(pixels: int, spp: int, lanes: int = PASS_LANES) -> int:
 
 
 def pass_seed(seed: int, index: int) -> int:
-    """The render seed of pass ``index`` (distinct per seed and pass, 32 bits)."""
-    return (int(seed) * 0x9E3779B1 + index * 0x85EBCA77 + index) & 0xFFFFFFFF
+    """The render seed of pass ``index``: ``seed`` itself for the first (one pass is
+    ``mi.render(seed=seed)``), then a hash of (seed, index), 32 bits."""
+    if index == 0:
+        return int(seed) & 0xFFFFFFFF
+    return ((int(seed) * 0x9E3779B1 + index * 0x85EBCA77) ^ 0x5BD1E995) & 0xFFFFFFFF
 
 
 def render_job(job: Job, seed: int = 0, progress: bool = True) -> tuple[np.ndarray, list[str]]:
@@ -190,16 +200,22 @@ def render_job(job: Job, seed: int = 0, progress: bool = True) -> tuple[np.ndarr
     acc = None
     bar = tqdm(total=job.passes, unit="pass", desc="render", leave=False,
                disable=True if not progress else None)      # None: off when not a terminal
+    film = job.scene.sensors()[0].film()
+    names: list[str] = []
     with bar:
         for p in range(job.passes):
-            img = mi.render(job.scene, spp=job.spp_per_pass, seed=pass_seed(seed, p))
-            dr.eval(img)
-            a = np.asarray(img, dtype=np.float64)
+            try:
+                dr.eval(mi.render(job.scene, spp=job.spp_per_pass, seed=pass_seed(seed, p)))
+            except RuntimeError as exc:        # a plugin's own error, wrapped by Mitsuba
+                cause = exc.__cause__ or exc.__context__
+                if isinstance(cause, TrihexError):
+                    raise RenderError(str(cause)) from None
+                raise
+            bmp = film.bitmap()                # every channel (mi.render's tensor may not)
+            names = [bmp.struct_()[i].name for i in range(bmp.channel_count())]
+            a = np.array(bmp, dtype=np.float64).reshape(bmp.height(), bmp.width(), -1)
             acc = a if acc is None else acc + a
             bar.update(1)
-    film = job.scene.sensors()[0].film()
-    bmp = film.bitmap()
-    names = [bmp.struct_()[i].name for i in range(bmp.channel_count())]
     return (acc / job.passes).astype(np.float32), names
 
 
@@ -215,10 +231,12 @@ def write_outputs(image: np.ndarray, names: list[str], exr: Path) -> Path:
     """The EXR (every channel) and its PNG preview beside it; returns the PNG's path."""
     import mitsuba as mi
     png = exr.with_suffix(".png")
-    fmt = {3: mi.Bitmap.PixelFormat.RGB, 4: mi.Bitmap.PixelFormat.RGBA,
-           1: mi.Bitmap.PixelFormat.Y}.get(len(names), mi.Bitmap.PixelFormat.MultiChannel)
-    if fmt == mi.Bitmap.PixelFormat.MultiChannel:
-        full = mi.Bitmap(np.ascontiguousarray(image), fmt, names)
+    fmt = {("R", "G", "B"): mi.Bitmap.PixelFormat.RGB, ("R", "G", "B", "A"):
+           mi.Bitmap.PixelFormat.RGBA, ("Y",): mi.Bitmap.PixelFormat.Y,
+           ("Y", "A"): mi.Bitmap.PixelFormat.YA}.get(tuple(names))
+    if fmt is None:                            # AOVs: the film's own channel names
+        full = mi.Bitmap(np.ascontiguousarray(image), mi.Bitmap.PixelFormat.MultiChannel,
+                         names)
     else:
         full = mi.Bitmap(np.ascontiguousarray(image), fmt)
     write_with(exr, full.write)
