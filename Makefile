@@ -42,7 +42,8 @@ setup: $(VENV)/.installed llvm
 # headless Chromium for the report page's browser test: Debian's 'chromium', installed as
 # root when missing; elsewhere the test is skipped with a message (never a failed set-up)
 browser:
-	@if command -v chromium >/dev/null || command -v chromium-browser >/dev/null; then :; \
+	@if command -v chromium >/dev/null || command -v chromium-browser >/dev/null || \
+	  command -v google-chrome >/dev/null; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	  echo "installing chromium (the report page's browser test)"; \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \

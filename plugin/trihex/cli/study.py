@@ -213,8 +213,9 @@ def _add_pixel(studies):
                    "files must be at the same paths on its workers")
     q.add_argument("--images", action="store_true", help="also write 16-spp PNGs")
     q.add_argument("--no-report", dest="report", action="store_false",
-                   help="no report.html (the table, charts, images side by side and error "
-                   "maps; on by default, implies --images)")
+                   help="no report.html (the table, charts, the images of independent, "
+                   "multijitter and trihex beside the reference, error maps; on by default, "
+                   "implies --images)")
     q.set_defaults(func=_run_pixel)
     return q
 

@@ -209,13 +209,14 @@ def make_sampler_class(mi, dr):
         # -- configuration -------------------------------------------------------------
         def _check_table(self) -> None:
             """The table exists and is a LUT table (its metadata: the members are read only
-            when a bank or a film set is built). Film mode needs them for every film set:
-            they are loaded here, while Mitsuba loads the rest of the scene."""
+            when a bank or a film set is built). ``mode='film'`` needs them for every film
+            set: they are loaded here, while Mitsuba loads the rest of the scene; ``auto``
+            loads them at its first film set (a render that falls back never reads them)."""
             from trihex.tablefile import TableError
             from trihex.runtime.lut import load_lut, lut_identity
             try:
                 lut_identity(self.table)
-                if self.mode != "pixel" and jit:
+                if self.mode == "film" and jit:   # auto: at its first film set, if any
                     load_lut(self.table)
             except TableError as exc:
                 raise _error(f"property 'table': {exc}") from None

@@ -1,7 +1,8 @@
 """A study's report page: ``report.html`` in the study's folder, to look at rather than read.
 
 The page holds the table of mean errors (and each sampler's ratio to the baseline), the
-study's charts, and per scene the reference beside each sampler's image at one spp, the
+study's charts, and per scene the reference beside each shown sampler's image at one spp
+(the pixel study shows independent, multijitter and the trihex samplers), the
 same zoomed crop of each (the window where the samplers' errors differ most) and per-pixel
 error maps on one colour scale. It is one HTML file with inline CSS and no script; its
 images are PNGs in ``report/`` beside it, linked by relative paths, so the folder can be
