@@ -1,11 +1,12 @@
 """A regular (non-editable) install carries the tables and scenes: sample and render from it.
 
-The wheel is built from the checkout and installed into a fresh virtual environment whose
+The wheel is built from a copy of the checkout and installed into a fresh virtual environment whose
 only other path is this environment's site-packages (numpy, mitsuba, ...), so the
 repository's editable install cannot be what answers.
 """
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -37,8 +38,14 @@ print(trihex.__file__, float(np.array(mi.render(scene)).mean()))
 def test01_wheel_install_samples_and_renders(tmp_path):
     pytest.importorskip("mitsuba")
     wheels = tmp_path / "wheels"
+    # built from a copy: pip builds in the source tree (build/, *.egg-info), which another
+    # test run of the same checkout may be building at the same time
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "results", "build", "*.egg-info", "__pycache__", ".pytest_cache",
+        "docs", "tests", "*-full.npz", "scratch", ".*.parts"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels),
-                    str(ROOT)], check=True, capture_output=True)
+                    str(src)], check=True, capture_output=True)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     python = venv / "bin" / "python"

@@ -79,7 +79,8 @@ def test04_film_mode_next_to_trihex_under_both_filters(tmp_path):
            for s in ("trihex", "trihex-film", "trihex-pixel") for f in ("box", "gaussian")}
     assert mse["trihex-film", "gaussian"] < 0.9 * mse["trihex-pixel", "gaussian"]
     # the default (mode auto) is film mode under the gaussian, per-pixel under the box
-    assert mse["trihex", "gaussian"] == mse["trihex-film", "gaussian"]
+    # (equal up to Mitsuba's thread-order rounding of the gaussian splat, ~1e-4 relative)
+    assert mse["trihex", "gaussian"] == pytest.approx(mse["trihex-film", "gaussian"], rel=1e-3)
     assert mse["trihex", "box"] == mse["trihex-pixel", "box"]
     bias = json.loads((out / "pixel_summary.json").read_text())["bias"]
     assert set(bias) == {"aa_checker_box", "aa_checker_gaussian", "aa_checker_box|trihex-pixel",
