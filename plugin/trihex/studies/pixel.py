@@ -629,14 +629,11 @@ def bias_check(out: Path, scene_name: str, res: int, renders: int = 16, spp: int
 
 
 def save_png(path: Path, img: np.ndarray) -> None:
-    """sRGB 8-bit PNG of a linear image (clipped at 1)."""
-    from trihex.fileio import publish
+    """sRGB 8-bit PNG of a linear image (clipped at 1), written atomically."""
+    from trihex.studies.renderjob import srgb_preview
+    from trihex.studies.report import write_png
     path.parent.mkdir(parents=True, exist_ok=True)
-    x = np.clip(img, 0, 1)
-    x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    plt.imsave(tmp, (x * 255 + 0.5).astype(np.uint8))
-    publish(tmp, path)
+    write_png(path, srgb_preview(img))
 
 
 def summarize(rows: list[dict]) -> dict:

@@ -48,7 +48,8 @@ class Shown:
     about: str = ""
 
 
-def _png(path: Path, rgb8: np.ndarray) -> None:
+def write_png(path: Path, rgb8: np.ndarray) -> None:
+    """An 8-bit RGB image as PNG, atomically."""
     import io
     buf = io.BytesIO()
     plt.imsave(buf, rgb8, format="png")
@@ -95,7 +96,12 @@ def _error_image(err: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 def _colour_bar(path: Path) -> None:
     t = np.tile(np.linspace(0, 1, 256), (12, 1))
-    _png(path, (plt.get_cmap("inferno")(t)[..., :3] * 255 + 0.5).astype(np.uint8))
+    write_png(path, (plt.get_cmap("inferno")(t)[..., :3] * 255 + 0.5).astype(np.uint8))
+
+
+def _slug(text: str) -> str:
+    """``text`` as a file-name part: letters, digits, '-' and '_'."""
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in text)
 
 
 def _scene_images(folder: Path, label: str, shown: Shown) -> dict:
@@ -108,17 +114,17 @@ def _scene_images(folder: Path, label: str, shown: Shown) -> dict:
     pos = np.concatenate([e[e > 0] for e in errors.values()]) if errors else np.zeros(0)
     hi = float(np.percentile(pos, 99.5)) if pos.size else 1.0
     lo = hi * 1e-4
-    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in label)
+    safe = _slug(label)
     names = {"reference": f"{safe}_reference.png", "reference_crop": f"{safe}_reference_crop.png"}
-    _png(folder / names["reference"], _outline(ref8, r, c, size))
-    _png(folder / names["reference_crop"], _zoom(ref8, r, c, size))
+    write_png(folder / names["reference"], _outline(ref8, r, c, size))
+    write_png(folder / names["reference_crop"], _zoom(ref8, r, c, size))
     for s, img in shown.images.items():
-        tag = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s)
+        tag = _slug(s)
         im8 = srgb_preview(img)
         names[s] = (f"{safe}_{tag}.png", f"{safe}_{tag}_crop.png", f"{safe}_{tag}_error.png")
-        _png(folder / names[s][0], _outline(im8, r, c, size))
-        _png(folder / names[s][1], _zoom(im8, r, c, size))
-        _png(folder / names[s][2], _error_image(errors[s], lo, hi))
+        write_png(folder / names[s][0], _outline(im8, r, c, size))
+        write_png(folder / names[s][1], _zoom(im8, r, c, size))
+        write_png(folder / names[s][2], _error_image(errors[s], lo, hi))
     return {"names": names, "crop": (r, c, size), "scale": (lo, hi),
             "mse": {s: float(e.mean()) for s, e in errors.items()}}
 
