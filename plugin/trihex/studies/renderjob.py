@@ -205,15 +205,21 @@ def render_job(job: Job, seed: int = 0, progress: bool = True) -> tuple[np.ndarr
     with bar:
         for p in range(job.passes):
             try:
-                dr.eval(mi.render(job.scene, spp=job.spp_per_pass, seed=pass_seed(seed, p)))
+                img = mi.render(job.scene, spp=job.spp_per_pass, seed=pass_seed(seed, p))
+                dr.eval(img)
             except RuntimeError as exc:        # a plugin's own error, wrapped by Mitsuba
                 cause = exc.__cause__ or exc.__context__
                 if isinstance(cause, TrihexError):
                     raise RenderError(str(cause)) from None
                 raise
-            bmp = film.bitmap()                # every channel (mi.render's tensor may not)
-            names = [bmp.struct_()[i].name for i in range(bmp.channel_count())]
-            a = np.array(bmp, dtype=np.float64).reshape(bmp.height(), bmp.width(), -1)
+            if not names:                      # the film's channels, from its bitmap once
+                bmp = film.bitmap()
+                names = [bmp.struct_()[i].name for i in range(bmp.channel_count())]
+            if img.shape[-1] == len(names):    # the tensor holds every channel
+                a = np.asarray(img, dtype=np.float64)
+            else:                              # the aov integrator's: only the bitmap has all
+                bmp = film.bitmap()
+                a = np.array(bmp, dtype=np.float64).reshape(bmp.height(), bmp.width(), -1)
             acc = a if acc is None else acc + a
             bar.update(1)
     return (acc / job.passes).astype(np.float32), names
