@@ -1,8 +1,8 @@
 """trihex: tile-based sampling with user-specified Fourier spectra (Wachtel et al. 2014).
 
 ``trihex.sample`` draws point sets; importing trihex after ``mi.set_variant(...)``
-registers the Mitsuba plugins ``trihex`` (sampler) and ``trihex_envmap`` (emitter), or call
-``trihex.register()`` later.
+registers the Mitsuba plugins ``trihex`` (sampler), ``trihex_envmap`` (emitter) and
+``trihex_adaptive`` (integrator), or call ``trihex.register()`` later.
 """
 import sys
 
@@ -14,12 +14,12 @@ __all__ = ["sample", "register", "__version__"]
 
 
 def register(variant: str | None = None) -> None:
-    """Register the sampler ``trihex`` and the emitter ``trihex_envmap`` with Mitsuba for
-    ``variant`` (default: the active one)."""
-    from trihex.plugins import envmap
-    from trihex.plugins import sampler
+    """Register the sampler ``trihex``, the emitter ``trihex_envmap`` and the integrator
+    ``trihex_adaptive`` with Mitsuba for ``variant`` (default: the active one)."""
+    from trihex.plugins import adaptive_film, envmap, sampler
     sampler.register(variant)
     envmap.register()
+    adaptive_film.register()
 
 
 def _register_if_variant_active() -> None:

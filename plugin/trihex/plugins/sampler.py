@@ -205,6 +205,7 @@ def make_sampler_class(mi, dr):
             self.fbank = self.fperm = self.fbank_off = None   # banks of the counts in use
             self.fbank_mask = self._opaque(0)
             self._fbank_key = None
+            self.points = None               # (pixel, rank, count) of caller-placed lanes
 
         # -- configuration -------------------------------------------------------------
         def _check_table(self) -> None:
@@ -308,6 +309,7 @@ def make_sampler_class(mi, dr):
             if jit:
                 self._bind(self.wavefront_size())
             self._calls, self._pass = 0, 0
+            self.points = None
             s = mi.UInt32(seed) if jit else int(seed)
             self.key = mi.sample_tea_32(mi.UInt32(self.base_seed) if jit else self.base_seed,
                                         s)[0]
@@ -339,6 +341,31 @@ def make_sampler_class(mi, dr):
             self._pass += 1
             if jit and self.film_active:
                 self._make_film_set()
+
+        def seed_points(self, seed: int, pixel, rank, count, epoch: int = 0) -> None:
+            """Seed a wavefront whose lanes are film points placed by the caller
+            (``trihex_adaptive``): lane l lies in pixel ``pixel[l]`` and is point ``rank[l]``
+            of that pixel's ``count[l]`` (UInt32 arrays). Every later ``next_1d`` /
+            ``next_2d`` draws the pixel's stratified set of that count
+            (``trihex.plugins.strata``), keyed by (seed, pixel, ``epoch``, dimension), so
+            passes with distinct epochs are independent. JIT variants only."""
+            mi.Sampler.seed(self, seed, dr.width(pixel))
+            self.key = mi.sample_tea_32(mi.UInt32(self.base_seed), mi.UInt32(seed))[0]
+            dr.make_opaque(self.key)
+            self.dim = self._opaque(0)
+            self.epoch = self._opaque(epoch)
+            self.film_active, self._fs, self._calls = False, None, 0
+            self.points = (mi.UInt32(pixel), mi.UInt32(rank), mi.UInt32(count))
+
+        def _points_next(self, dims: int):
+            from trihex.plugins import strata
+            pixel, rank, count = self.points
+            d = self.dim
+            self.dim = d + 1
+            key = mi.sample_tea_32(pixel + self.key, d + self.epoch * 0x10000)[0]
+            if dims == 1:
+                return strata.sample_1d(rank, count, key)
+            return strata.sample_2d(rank, count, key)
 
         def schedule_state(self) -> None:
             if jit:
@@ -471,6 +498,8 @@ def make_sampler_class(mi, dr):
 
         def next_2d(self, active=True):
             spp = self.sample_count()
+            if self.points is not None:
+                return self._points_next(2)
             if self.film_active:
                 return self._film_next_2d(active)
             film_dim = self._calls == 0
@@ -532,6 +561,8 @@ def make_sampler_class(mi, dr):
 
         def next_1d(self, active=True):
             spp = self.sample_count()
+            if self.points is not None:
+                return self._points_next(1)
             if self.film_active:
                 return self._film_next_1d(active)
             self._calls += 1
@@ -621,7 +652,8 @@ def make_sampler_class(mi, dr):
                 c.layout = self.layout
                 for name in ("film_active", "film_note", "_calls", "_pass", "_render_seed",
                              "_fs", "fl_offset", "fl_q", "fl_r", "fl_n", "fl_boff",
-                             "fbank", "fperm", "fbank_off", "fbank_mask", "_fbank_key"):
+                             "fbank", "fperm", "fbank_off", "fbank_mask", "_fbank_key",
+                             "points"):
                     setattr(c, name, getattr(self, name))
             return c
 

@@ -1,0 +1,320 @@
+"""The Mitsuba 3 integrator ``trihex_adaptive``: camera samples where the image needs them.
+
+.. pluginparameters::
+
+ * - (nested)
+   - |integrator|
+   - The integrator that traces the camera rays: ``path``, ``direct``, ``volpath``, ``aov``
+     or any other C++ camera-ray integrator. (Required)
+ * - pilot
+   - |float|
+   - Share of the budget spent on the uniform pilot pass, in (0, 1). (Default: 0.25)
+ * - metric
+   - |string|
+   - The error the allocation minimises: ``relmse`` ((x - ref)^2 / (ref^2 + 0.01)) or
+     ``mse``. (Default: ``relmse``)
+ * - floor
+   - |float|
+   - The adaptive pass's least density, as a fraction of its mean, in (0, 1]: no region
+     goes unsampled. (Default: 0.1)
+ * - smoothing
+   - |float|
+   - Standard deviation (pixels) of the Gaussian that smooths the pilot's error estimate.
+     (Default: 1.0)
+
+The budget is Mitsuba's: ``mi.render(scene, spp=S)`` or the sensor's sampler's
+``sample_count`` is the mean number of samples per pixel. The sampler must be ``trihex``
+(JIT variant, any filter but the box):
+
+1. **Pilot.** A uniform trihex film set of S0 = round(pilot S) samples per pixel
+   (``trihex.plugins.film``) is traced; the film's filter splats each channel and its
+   square, which give every pixel's sample mean and variance.
+2. **Density.** ``trihex.plugins.allocation``: the metric's per-sample error v, smoothed,
+   and the intensity lambda = max(S0 + f, c sqrt(v)) that minimises sum v / lambda for the
+   budget (f: the floor).
+3. **Adaptive pass.** The rest of the budget, (S - S0) W H expected samples, as one
+   exact-intensity adaptive trihex set (``trihex.runtime.adaptive_exact``) with intensity
+   lambda - S0. The later dimensions of every sample are stratified for its pixel's actual
+   count (``trihex.plugins.strata``).
+4. **Combining.** The two passes are one point process of known intensity lambda(x) (a
+   function of the pilot only). Every sample is splatted with weight 1 / lambda(x) in its
+   value and in the film's weight channel, so the film's ratio sum k f / lambda / sum k /
+   lambda is consistent, as Mitsuba's own film is, and a constant image stays exactly
+   constant. The pilot's samples are kept (host memory, float32) and splatted once lambda
+   is known.
+
+Outputs: the film's channels of the nested integrator, plus an AOV ``sample_density``
+(samples per pixel area, as the film's filter sees them); ``str()`` names the last
+render's pilot and adaptive sample counts.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from trihex.plugins.allocation import METRICS, allocate, error_weight, smooth
+from trihex.plugins.registry import PluginError, prop_float, prop_str
+
+PLUGIN = "trihex_adaptive"
+_PROPS = ("pilot", "metric", "floor", "smoothing")
+#: Lanes traced at once (whole pixels each: a pixel's stratified set stays in one wavefront).
+CHUNK_LANES = 1 << 22
+#: The least pilot: a variance needs two samples a pixel.
+MIN_PILOT = 2
+DENSITY_AOV = "sample_density"
+
+
+def _error(message: str) -> PluginError:
+    return PluginError(f"{PLUGIN}: {message}")
+
+
+def pilot_split(spp: int, share: float) -> tuple[int, int]:
+    """(pilot spp S0, adaptive spp S - S0) of a budget; a budget too small for a pilot of
+    ``MIN_PILOT`` plus an adaptive pass is a one-line error."""
+    s0 = int(round(share * spp))
+    if s0 < MIN_PILOT or spp - s0 < 1:
+        least = int(np.ceil(MIN_PILOT / min(share, 1 - share)))
+        raise _error(f"a budget of {spp} spp leaves a pilot of {s0} spp and {spp - s0} for "
+                     f"the adaptive pass; the pilot needs >= {MIN_PILOT} spp and the "
+                     f"adaptive pass >= 1: use >= {least} spp or another 'pilot' share")
+    return s0, spp - s0
+
+
+def lanes_of(pixel: np.ndarray, n_pixels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(order, rank, count) for points with the given pixel ids: ``order`` sorts them by
+    pixel (stably), ``rank``/``count`` are each sorted point's index in its pixel and the
+    pixel's count."""
+    order = np.argsort(pixel, kind="stable")
+    counts = np.bincount(pixel, minlength=n_pixels)
+    start = np.concatenate([[0], np.cumsum(counts)])
+    ps = pixel[order]
+    rank = np.arange(len(ps)) - start[ps]
+    return order, rank.astype(np.uint32), counts[ps].astype(np.uint32)
+
+
+def chunks(pixel_sorted: np.ndarray, limit: int = CHUNK_LANES) -> list[tuple[int, int]]:
+    """Lane ranges [a, b) of at most ``limit`` lanes (more only for a single pixel) that
+    never split a pixel."""
+    n = len(pixel_sorted)
+    out, a = [], 0
+    while a < n:
+        b = min(n, a + limit)
+        if b < n:
+            cut = np.searchsorted(pixel_sorted, pixel_sorted[b], side="left")
+            b = cut if cut > a else np.searchsorted(pixel_sorted, pixel_sorted[b], "right")
+        out.append((a, int(b)))
+        a = int(b)
+    return out
+
+
+def _spans(n: int) -> list[tuple[int, int]]:
+    return [(a, min(n, a + CHUNK_LANES)) for a in range(0, n, CHUNK_LANES)]
+
+
+def make_integrator_class(mi, dr):
+    """The integrator class for the active variant of ``mi``."""
+    jit = dr.is_jit_v(mi.Float)
+
+    class TrihexAdaptive(mi.SamplingIntegrator):
+        """Pilot, density, adaptive trihex film set, one weighted film (module docs)."""
+
+        def __init__(self, props: "mi.Properties"):
+            super().__init__(props)
+            if not jit:
+                raise _error(f"variant '{mi.variant()}' is scalar; the adaptive film set "
+                             "needs a JIT variant (llvm_* or cuda_*)")
+            self.nested = None
+            for name in props.keys():
+                value = props[name]
+                if isinstance(value, mi.Integrator):
+                    if self.nested is not None:
+                        raise _error("takes exactly one nested integrator (got two)")
+                    self.nested = value
+                elif name not in _PROPS:
+                    raise _error(f"unknown property '{name}' (valid: {', '.join(_PROPS)} "
+                                 "and one nested integrator)")
+            if self.nested is None:
+                raise _error('needs a nested integrator, e.g. <integrator type="path"/>')
+            if not isinstance(self.nested, mi.SamplingIntegrator) or \
+                    type(self.nested).__module__.startswith("mitsuba.python"):
+                raise _error(f"the nested integrator must be a C++ camera-ray integrator "
+                             f"(path, direct, volpath, aov; got {type(self.nested).__name__})")
+            self.pilot = prop_float(props, "pilot", 0.25, _error)
+            if not 0 < self.pilot < 1:
+                raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
+            self.metric = prop_str(props, "metric", "relmse", _error, METRICS)
+            self.floor = prop_float(props, "floor", 0.1, _error)
+            if not 0 < self.floor <= 1:
+                raise _error(f"property 'floor' must be in (0, 1] (got {self.floor})")
+            self.smoothing = prop_float(props, "smoothing", 1.0, _error, low=0.0)
+            self.last = None                # (pilot samples, adaptive samples) of the last render
+            self.density = None             # (H, W) expected samples per pixel, last render
+
+        def aov_names(self) -> list[str]:
+            return list(self.nested.aov_names()) + [DENSITY_AOV]
+
+        # -- checks ------------------------------------------------------------------
+        def _check(self, sensor):
+            film = sensor.film()
+            sampler = sensor.sampler()
+            if not hasattr(sampler, "seed_points"):
+                raise _error(f"needs the sampler 'trihex' (got {type(sampler).__name__}): "
+                             'use <sampler type="trihex"/>')
+            if sampler.slots:
+                raise _error("the sampler's emitter_slots are not supported; remove them")
+            if film.rfilter().is_box_filter():
+                raise _error("a box filter credits every sample to one pixel, so adaptive "
+                             "film positions cannot be weighted; use e.g. "
+                             '<rfilter type="gaussian"/> (Mitsuba\'s default)')
+            if mi.has_flag(film.flags(), mi.FilmFlags.Special):
+                raise _error("needs an RGB film such as hdrfilm (got a spectral film)")
+            return film, sampler
+
+        # -- rendering ---------------------------------------------------------------
+        def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
+            from trihex.plugins.film import film_set
+            from trihex.runtime.lut import load_lut
+            if isinstance(sensor, int):
+                sensor = scene.sensors()[sensor]
+            film, sampler = self._check(sensor)
+            spp = int(spp) if spp else int(sampler.sample_count())
+            s0, s1 = pilot_split(spp, self.pilot)
+            seed = int(seed) if not hasattr(seed, "numpy") else int(seed.numpy().ravel()[0])
+            w, h = (int(v) for v in film.crop_size())
+            film.prepare(self.aov_names())
+            lut = sampler._table_call(load_lut, sampler.table)
+            key = [int(sampler.base_seed), seed, 0xADA]
+            # 1. the pilot: a uniform film set
+            fs = film_set(w, h, s0, key + [0], lut)
+            rng = np.random.default_rng(key + [1])
+            pos0 = fs.lane_points(rng.random((fs.count, 2)))
+            pix0 = fs.pixels_of_points()
+            counts0 = fs.counts()
+            rank0 = (np.arange(fs.count) - np.repeat(fs.start[:-1].astype(np.int64),
+                                                    counts0)).astype(np.uint32)
+            cnt0 = np.repeat(counts0, counts0).astype(np.uint32)
+            del fs
+            val0 = self._trace(scene, sensor, sampler, seed, pos0, pix0, rank0, cnt0, spp, 0)
+            # 2. the density
+            mean, var = self._pilot_stats(film, pos0, val0[:, :3])
+            v = smooth(error_weight(mean, var, self.metric), self.smoothing)
+            lam1 = allocate(v, float(s0), float(s1), self.floor)
+            # 3. the adaptive pass
+            intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam1, w, h, s1, lut,
+                                                                       key + [2])
+            lam_at1 = s0 + intensity(pos1)
+            val1 = self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, lam_at1, 1)
+            # 4. one film: every sample weighted by 1 / (S0 + lambda1(x))
+            block = film.create_block()
+            for pos, lam_at, val in ((pos0, s0 + intensity(pos0), val0), (pos1, lam_at1, val1)):
+                self._splat(block, film, pos, lam_at, val)
+            film.put_block(block)
+            self.last = (len(pos0), len(pos1))
+            self.density = s0 + lam1
+            mi.Log(mi.LogLevel.Info, f"{PLUGIN}: pilot {len(pos0)} samples ({s0} spp), "
+                                     f"adaptive {len(pos1)} samples ({s1} spp expected)")
+            return film.develop() if develop else None
+
+        def _adaptive_points(self, lam1, w, h, s1, lut, key):
+            """The adaptive pass's intensity (a function of (N, 2) pixel-unit points, in
+            samples per pixel area) and its points (pixel units), pixel, rank and count,
+            sorted by pixel."""
+            from trihex.runtime.adaptive_exact import ExactSampler
+            from trihex.runtime.density import from_image
+            side = max(w, h)
+            img = np.zeros((side, side))
+            img[:h, :w] = lam1
+            plan = ExactSampler(float(s1) * w * h, from_image(img, "density"), lut)
+            xy = plan.sample_sets(1, seed=np.random.default_rng(key))[0] * side
+            px = np.minimum(xy[:, 0].astype(np.int64), w - 1)
+            py = np.minimum(xy[:, 1].astype(np.int64), h - 1)
+            pixel = py * w + px
+            order, rank, count = lanes_of(pixel, w * h)
+
+            def intensity(pts: np.ndarray) -> np.ndarray:   # exact, capped as the plan's
+                return plan.intensity(pts / side) / (side * side)
+
+            return intensity, xy[order], pixel[order], rank, count
+
+        def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch):
+            """Trace one camera ray per film point (pixel units, sorted by pixel); returns
+            (N, C) float32: RGB, alpha, the nested integrator's AOVs."""
+            size = mi.ScalarVector2f(sensor.film().crop_size())
+            lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
+            out = []
+            for a, b in chunks(pixel):
+                sampler.seed_points(seed, pixel[a:b].astype(np.uint32), rank[a:b], count[a:b],
+                                    epoch)
+                p = mi.Point2f(mi.Float(pos[a:b, 0].astype(np.float32)),
+                               mi.Float(pos[a:b, 1].astype(np.float32)))
+                adjusted = p / size                     # the crop's [0, 1]^2
+                aperture = sampler.next_2d() if sensor.needs_aperture_sample() else \
+                    mi.Point2f(0.5)
+                time = mi.Float(sensor.shutter_open())
+                if sensor.shutter_open_time() > 0:
+                    time += sampler.next_1d() * sensor.shutter_open_time()
+                wav = sampler.next_1d() if mi.is_spectral else mi.Float(0)
+                ray, weight = sensor.sample_ray_differential(time, wav, adjusted, aperture)
+                ray.scale_differential(dr.rsqrt(mi.Float(np.maximum(lam[a:b], 1)
+                                                          .astype(np.float32))))
+                L, valid, aovs = self.nested.sample(scene, sampler, ray, sensor.get_medium(), True)
+                L = L * weight
+                if mi.is_polarized:
+                    L = mi.unpolarized_spectrum(L)
+                rgb = mi.spectrum_to_srgb(L, ray.wavelengths) if mi.is_spectral else (
+                    mi.Color3f(L.x) if mi.is_monochromatic else L)
+                cols = [rgb.x, rgb.y, rgb.z, dr.select(valid, 1.0, 0.0)] + list(aovs)
+                dr.eval(cols)
+                out.append(np.stack([np.asarray(c.numpy(), np.float32) for c in cols], 1))
+            sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
+            return np.concatenate(out) if out else np.zeros((0, 4), np.float32)
+
+        def _pilot_stats(self, film, pos, rgb):
+            """Per-pixel (H, W, 3) sample mean and variance of the pilot, through the
+            film's filter."""
+            block = mi.ImageBlock(film.crop_size(), film.crop_offset(), 7, film.rfilter())
+            for a, b in _spans(len(pos)):
+                c = rgb[a:b].astype(np.float64)
+                vals = [mi.Float(v.astype(np.float32)) for v in
+                        (c[:, 0], c[:, 1], c[:, 2], c[:, 0] ** 2, c[:, 1] ** 2, c[:, 2] ** 2,
+                         np.ones(b - a))]
+                block.put(self._film_pos(film, pos[a:b]), vals)
+            t = block.tensor().numpy().astype(np.float64)
+            wgt = np.maximum(t[..., 6:7], 1e-30)
+            mean = t[..., 0:3] / wgt
+            return mean, t[..., 3:6] / wgt - mean * mean
+
+        @staticmethod
+        def _film_pos(film, pos):
+            off = film.crop_offset()
+            return mi.Point2f(mi.Float((pos[:, 0] + off[0]).astype(np.float32)),
+                              mi.Float((pos[:, 1] + off[1]).astype(np.float32)))
+
+        def _splat(self, block, film, pos, lam, val):
+            """Splat (N, C) values at ``pos`` with weight 1 / lam in every channel."""
+            alpha = mi.has_flag(film.flags(), mi.FilmFlags.Alpha)
+            for a, b in _spans(len(pos)):
+                wgt = (1.0 / lam[a:b]).astype(np.float32)
+                v = val[a:b]
+                cols = [v[:, 0], v[:, 1], v[:, 2]] + ([v[:, 3]] if alpha else []) + \
+                    [np.ones(b - a, np.float32)] + [v[:, i] for i in range(4, v.shape[1])] + \
+                    [lam[a:b].astype(np.float32)]
+                block.put(self._film_pos(film, pos[a:b]),
+                          [mi.Float(c * wgt) for c in cols])
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            return self.nested.sample(scene, sampler, ray, medium, active)
+
+        def to_string(self) -> str:
+            last = (f", last render: pilot {self.last[0]} samples, adaptive {self.last[1]}"
+                    if self.last else "")
+            return (f"TrihexAdaptive[pilot={self.pilot}, metric='{self.metric}', "
+                    f"floor={self.floor}, smoothing={self.smoothing}{last},\n"
+                    f"  nested={self.nested}]")
+
+    return TrihexAdaptive
+
+
+def register(variant: str | None = None) -> None:
+    """Register ``trihex_adaptive`` with Mitsuba for ``variant`` (default: the active one)."""
+    from trihex.plugins.registry import register_plugin
+    register_plugin("integrator", PLUGIN, make_integrator_class, variant)
