@@ -148,6 +148,7 @@ def make_integrator_class(mi, dr):
             self.smoothing = prop_float(props, "smoothing", 1.0, _error, low=0.0)
             self.last = None                # (pilot samples, adaptive samples) of the last render
             self.density = None             # (H, W) expected samples per pixel, last render
+            self.counts = None              # (H, W) realised (pilot, adaptive) samples, last render
 
         def aov_names(self) -> list[str]:
             return list(self.nested.aov_names()) + [DENSITY_AOV]
@@ -210,6 +211,8 @@ def make_integrator_class(mi, dr):
             film.put_block(block)
             self.last = (len(pos0), len(pos1))
             self.density = s0 + lam1
+            self.counts = (counts0.reshape(h, w),
+                           np.bincount(pix1, minlength=w * h).reshape(h, w))
             mi.Log(mi.LogLevel.Info, f"{PLUGIN}: pilot {len(pos0)} samples ({s0} spp), "
                                      f"adaptive {len(pos1)} samples ({s1} spp expected)")
             return film.develop() if develop else None
@@ -264,7 +267,8 @@ def make_integrator_class(mi, dr):
                     mi.Color3f(L.x) if mi.is_monochromatic else L)
                 cols = [rgb.x, rgb.y, rgb.z, dr.select(valid, 1.0, 0.0)] + list(aovs)
                 dr.eval(cols)
-                out.append(np.stack([np.asarray(c.numpy(), np.float32) for c in cols], 1))
+                out.append(np.stack([np.broadcast_to(np.asarray(c.numpy(), np.float32),
+                                                     (b - a,)) for c in cols], 1))
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
             return np.concatenate(out) if out else np.zeros((0, 4), np.float32)
 

@@ -15,6 +15,8 @@ SCENES = {
     "direct_area": "direct lighting (pixel + light + BSDF samples; area light)",
     "env_diffuse": "environment lighting (pixel + envmap warp sample)",
     "path_box": "path tracing, max_depth 6 (many dimensions)",
+    "sky_object": "concentrated noise: a small object under an HDR sky (path)",
+    "caustic_glass": "concentrated noise: a caustic under a glass ball (path)",
 }
 #: Mitsuba's own samplers, in the studies' order.
 BUILTIN_SAMPLERS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
