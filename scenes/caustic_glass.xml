@@ -36,7 +36,7 @@
     </shape>
     <shape type="sphere">
         <point name="center" value="0.9, 3.0, -0.6"/>
-        <float name="radius" value="0.12"/>
-        <emitter type="area"><rgb name="radiance" value="120, 110, 95"/></emitter>
+        <float name="radius" value="0.3"/>
+        <emitter type="area"><rgb name="radiance" value="20, 18, 15"/></emitter>
     </shape>
 </scene>

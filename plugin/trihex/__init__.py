@@ -2,7 +2,7 @@
 
 ``trihex.sample`` draws point sets; importing trihex after ``mi.set_variant(...)``
 registers the Mitsuba plugins ``trihex`` (sampler), ``trihex_envmap`` (emitter) and
-``trihex_adaptive`` (integrator), or call ``trihex.register()`` later.
+``trihex_adaptive`` and ``adaptive_stop`` (integrators), or call ``trihex.register()`` later.
 """
 import sys
 
@@ -14,12 +14,14 @@ __all__ = ["sample", "register", "__version__"]
 
 
 def register(variant: str | None = None) -> None:
-    """Register the sampler ``trihex``, the emitter ``trihex_envmap`` and the integrator
-    ``trihex_adaptive`` with Mitsuba for ``variant`` (default: the active one)."""
-    from trihex.plugins import adaptive_film, envmap, sampler
+    """Register the sampler ``trihex``, the emitter ``trihex_envmap`` and the integrators
+    ``trihex_adaptive`` and ``adaptive_stop`` (the stopping-rule baseline) with Mitsuba for
+    ``variant`` (default: the active one)."""
+    from trihex.plugins import adaptive_film, adaptive_stop, envmap, sampler
     sampler.register(variant)
     envmap.register()
     adaptive_film.register()
+    adaptive_stop.register()
 
 
 def _register_if_variant_active() -> None:

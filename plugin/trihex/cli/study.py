@@ -188,7 +188,11 @@ def _add_pixel(studies):
     q.add_argument("--samplers", default=None,
                    help="comma-separated samplers (default all); trihex:TABLE is trihex with "
                    "another offset table, e.g. trihex:step; trihex-film[:TABLE] is trihex in "
-                   "film mode (one set over the film; not rendered under a box filter)")
+                   "film mode (one set over the film; not rendered under a box filter); "
+                   "trihex-adaptive is the trihex_adaptive integrator around the scene's, "
+                   "adaptive-stop the per-pixel stopping rule on multijitter (both: "
+                   "+NAME=VALUE sets the integrator's properties, e.g. "
+                   "trihex-adaptive+metric=mse; not rendered under a box filter)")
     _render_options(q, seeds=4, res=None)
     q.add_argument("--res", type=resolution, default=None, metavar="N|WxH",
                    help="film size: N (project scenes N x N; a --scene file width N at its "
@@ -227,9 +231,11 @@ def _run_pixel(args) -> None:
         scenes = names(args.scenes, list(rd.SCENES), "scene")
     else:
         scenes = [] if args.scene else list(rd.SCENES)
-    samplers = names(args.samplers, SAMPLERS + (rd.PIXEL_SAMPLER,), "sampler",
-                     tuple(f"{k}{c}" for k in ("trihex", rd.FILM_SAMPLER, rd.PIXEL_SAMPLER)
-                           for c in ":+")) if args.samplers else list(SAMPLERS)
+    samplers = names(args.samplers, SAMPLERS + (rd.PIXEL_SAMPLER, *rd.ADAPTIVE_SAMPLERS),
+                     "sampler", tuple(f"{k}{c}" for k in ("trihex", rd.FILM_SAMPLER,
+                                                          rd.PIXEL_SAMPLER,
+                                                          *rd.ADAPTIVE_SAMPLERS)
+                                      for c in ":+")) if args.samplers else list(SAMPLERS)
     if args.workers is not None and args.scheduler is not None:
         raise TrihexError("give --workers (a local Dask cluster) or --scheduler (an existing "
                           "one), not both")
@@ -323,14 +329,19 @@ def _maps(text: str | None, default: list[str], extra: tuple[str, ...] = ()) -> 
 
 
 def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None:
-    """MSE / seconds / ratio-to-independent table of a render study, then its bias checks."""
-    print(f"{what:<{width}} {'sampler':<12} {'spp':>5} {'MSE':>10} {'seconds':>8} {'MSE/indep':>9}")
+    """MSE / relMSE / seconds / ratio-to-independent table of a render study, then its bias
+    checks."""
+    sw = max([12] + [len(k.split("|")[1]) + 1 for k in summ])
+    rel = any(np.isfinite(v.get("relmse", np.nan)) for v in summ.values())
+    print(f"{what:<{width}} {'sampler':<{sw}} {'spp':>5} {'MSE':>10} "
+          + (f"{'relMSE':>10} " if rel else "") + f"{'seconds':>8} {'MSE/indep':>9}")
     for key, v in summ.items():
         scene, sampler, spp = key.split("|")
         ind = summ.get(f"{scene}|independent|{spp}")
         ratio = f"{v['mse'] / ind['mse']:9.3f}" if ind else f"{'':9}"
-        print(f"{scene:<{width}} {sampler:<12} {spp:>5} {v['mse']:>10.3e} {v['seconds']:>8.3f} "
-              f"{ratio}")
+        print(f"{scene:<{width}} {sampler:<{sw}} {spp:>5} {v['mse']:>10.3e} "
+              + (f"{v.get('relmse', np.nan):>10.3e} " if rel else "")
+              + f"{v['seconds']:>8.3f} {ratio}")
     for key, b in bias.items():
         print(f"bias {key}: mean of {b['renders']} renders at {b['spp']} spp, "
               f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")

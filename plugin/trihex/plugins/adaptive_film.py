@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from trihex.plugins import camera
 from trihex.plugins.allocation import METRICS, allocate, error_weight, smooth
 from trihex.plugins.registry import PluginError, prop_float, prop_str
 
@@ -106,6 +107,41 @@ def chunks(pixel_sorted: np.ndarray, limit: int = CHUNK_LANES) -> list[tuple[int
     return out
 
 
+def nested_integrator(mi, props, valid: tuple[str, ...], error):
+    """The one nested C++ camera-ray integrator among ``props``; any other property not in
+    ``valid`` is a one-line ``error``."""
+    nested = None
+    for name in props.keys():
+        value = props[name]
+        if isinstance(value, mi.Integrator):
+            if nested is not None:
+                raise error("takes exactly one nested integrator (got two)")
+            nested = value
+        elif name not in valid:
+            raise error(f"unknown property '{name}' (valid: {', '.join(valid)} and one "
+                        "nested integrator)")
+    if nested is None:
+        raise error('needs a nested integrator, e.g. <integrator type="path"/>')
+    if not isinstance(nested, mi.SamplingIntegrator) or \
+            type(nested).__module__.startswith("mitsuba.python"):
+        raise error(f"the nested integrator must be a C++ camera-ray integrator (path, "
+                    f"direct, volpath, aov; got {type(nested).__name__})")
+    return nested
+
+
+def check_film(mi, sensor, error):
+    """The sensor's film, if its filter and type allow film points placed off the lane's
+    pixel (a one-line ``error`` otherwise)."""
+    film = sensor.film()
+    if film.rfilter().is_box_filter():
+        raise error("a box filter credits every sample to one pixel, so adaptive film "
+                    "positions cannot be weighted; use e.g. <rfilter type=\"gaussian\"/> "
+                    "(Mitsuba's default)")
+    if mi.has_flag(film.flags(), mi.FilmFlags.Special):
+        raise error("needs an RGB film such as hdrfilm (got a spectral film)")
+    return film
+
+
 def _spans(n: int) -> list[tuple[int, int]]:
     return [(a, min(n, a + CHUNK_LANES)) for a in range(0, n, CHUNK_LANES)]
 
@@ -122,22 +158,7 @@ def make_integrator_class(mi, dr):
             if not jit:
                 raise _error(f"variant '{mi.variant()}' is scalar; the adaptive film set "
                              "needs a JIT variant (llvm_* or cuda_*)")
-            self.nested = None
-            for name in props.keys():
-                value = props[name]
-                if isinstance(value, mi.Integrator):
-                    if self.nested is not None:
-                        raise _error("takes exactly one nested integrator (got two)")
-                    self.nested = value
-                elif name not in _PROPS:
-                    raise _error(f"unknown property '{name}' (valid: {', '.join(_PROPS)} "
-                                 "and one nested integrator)")
-            if self.nested is None:
-                raise _error('needs a nested integrator, e.g. <integrator type="path"/>')
-            if not isinstance(self.nested, mi.SamplingIntegrator) or \
-                    type(self.nested).__module__.startswith("mitsuba.python"):
-                raise _error(f"the nested integrator must be a C++ camera-ray integrator "
-                             f"(path, direct, volpath, aov; got {type(self.nested).__name__})")
+            self.nested = nested_integrator(mi, props, _PROPS, _error)
             self.pilot = prop_float(props, "pilot", 0.25, _error)
             if not 0 < self.pilot < 1:
                 raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
@@ -155,20 +176,13 @@ def make_integrator_class(mi, dr):
 
         # -- checks ------------------------------------------------------------------
         def _check(self, sensor):
-            film = sensor.film()
             sampler = sensor.sampler()
             if not hasattr(sampler, "seed_points"):
                 raise _error(f"needs the sampler 'trihex' (got {type(sampler).__name__}): "
                              'use <sampler type="trihex"/>')
             if sampler.slots:
                 raise _error("the sampler's emitter_slots are not supported; remove them")
-            if film.rfilter().is_box_filter():
-                raise _error("a box filter credits every sample to one pixel, so adaptive "
-                             "film positions cannot be weighted; use e.g. "
-                             '<rfilter type="gaussian"/> (Mitsuba\'s default)')
-            if mi.has_flag(film.flags(), mi.FilmFlags.Special):
-                raise _error("needs an RGB film such as hdrfilm (got a spectral film)")
-            return film, sampler
+            return check_film(mi, sensor, _error), sampler
 
         # -- rendering ---------------------------------------------------------------
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
@@ -239,36 +253,15 @@ def make_integrator_class(mi, dr):
             return intensity, xy[order], pixel[order], rank, count
 
         def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch):
-            """Trace one camera ray per film point (pixel units, sorted by pixel); returns
-            (N, C) float32: RGB, alpha, the nested integrator's AOVs."""
-            size = mi.ScalarVector2f(sensor.film().crop_size())
+            """``camera.trace`` of film points sorted by pixel, in wavefronts of whole pixels
+            (a pixel's stratified set in one wavefront)."""
             lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
             out = []
             for a, b in chunks(pixel):
                 sampler.seed_points(seed, pixel[a:b].astype(np.uint32), rank[a:b], count[a:b],
                                     epoch)
-                p = mi.Point2f(mi.Float(pos[a:b, 0].astype(np.float32)),
-                               mi.Float(pos[a:b, 1].astype(np.float32)))
-                adjusted = p / size                     # the crop's [0, 1]^2
-                aperture = sampler.next_2d() if sensor.needs_aperture_sample() else \
-                    mi.Point2f(0.5)
-                time = mi.Float(sensor.shutter_open())
-                if sensor.shutter_open_time() > 0:
-                    time += sampler.next_1d() * sensor.shutter_open_time()
-                wav = sampler.next_1d() if mi.is_spectral else mi.Float(0)
-                ray, weight = sensor.sample_ray_differential(time, wav, adjusted, aperture)
-                ray.scale_differential(dr.rsqrt(mi.Float(np.maximum(lam[a:b], 1)
-                                                          .astype(np.float32))))
-                L, valid, aovs = self.nested.sample(scene, sampler, ray, sensor.get_medium(), True)
-                L = L * weight
-                if mi.is_polarized:
-                    L = mi.unpolarized_spectrum(L)
-                rgb = mi.spectrum_to_srgb(L, ray.wavelengths) if mi.is_spectral else (
-                    mi.Color3f(L.x) if mi.is_monochromatic else L)
-                cols = [rgb.x, rgb.y, rgb.z, dr.select(valid, 1.0, 0.0)] + list(aovs)
-                dr.eval(cols)
-                out.append(np.stack([np.broadcast_to(np.asarray(c.numpy(), np.float32),
-                                                     (b - a,)) for c in cols], 1))
+                out.append(camera.trace(mi, dr, scene, sensor, sampler, self.nested,
+                                        pos[a:b], lam[a:b]))
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
             return np.concatenate(out) if out else np.zeros((0, 4), np.float32)
 
@@ -281,29 +274,17 @@ def make_integrator_class(mi, dr):
                 vals = [mi.Float(v.astype(np.float32)) for v in
                         (c[:, 0], c[:, 1], c[:, 2], c[:, 0] ** 2, c[:, 1] ** 2, c[:, 2] ** 2,
                          np.ones(b - a))]
-                block.put(self._film_pos(film, pos[a:b]), vals)
+                block.put(camera.film_point(mi, film, pos[a:b]), vals)
             t = block.tensor().numpy().astype(np.float64)
             wgt = np.maximum(t[..., 6:7], 1e-30)
             mean = t[..., 0:3] / wgt
             return mean, t[..., 3:6] / wgt - mean * mean
 
-        @staticmethod
-        def _film_pos(film, pos):
-            off = film.crop_offset()
-            return mi.Point2f(mi.Float((pos[:, 0] + off[0]).astype(np.float32)),
-                              mi.Float((pos[:, 1] + off[1]).astype(np.float32)))
-
         def _splat(self, block, film, pos, lam, val):
-            """Splat (N, C) values at ``pos`` with weight 1 / lam in every channel."""
-            alpha = mi.has_flag(film.flags(), mi.FilmFlags.Alpha)
+            """Splat (N, C) values at ``pos`` with weight 1 / lam, and lam as the density."""
             for a, b in _spans(len(pos)):
-                wgt = (1.0 / lam[a:b]).astype(np.float32)
-                v = val[a:b]
-                cols = [v[:, 0], v[:, 1], v[:, 2]] + ([v[:, 3]] if alpha else []) + \
-                    [np.ones(b - a, np.float32)] + [v[:, i] for i in range(4, v.shape[1])] + \
-                    [lam[a:b].astype(np.float32)]
-                block.put(self._film_pos(film, pos[a:b]),
-                          [mi.Float(c * wgt) for c in cols])
+                camera.splat(mi, block, film, pos[a:b], val[a:b], 1.0 / lam[a:b],
+                             extra=(lam[a:b].astype(np.float32),))
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             return self.nested.sample(scene, sampler, ray, medium, active)

@@ -72,7 +72,7 @@ def render_image(task: dict) -> tuple[np.ndarray, int]:
 
 
 def render_cell(task: dict, ref: np.ndarray) -> dict:
-    """One cell: the MSE of a timed render against ``ref``. ``task``: spec, sampler, spp,
+    """One cell: the MSE and relMSE of a timed render against ``ref``. ``task``: spec, sampler, spp,
     k (seed index), variant, threads, spectrum (also return the error spectrum), image (also
     return the image). A sampler that rounds spp (orthogonal: prime squares) is skipped."""
     from trihex.studies import scenefile
@@ -88,13 +88,24 @@ def render_cell(task: dict, ref: np.ndarray) -> dict:
         _STATE["warm"].add(warm)
     img, sec = _render(scene, spp, cell_seed(task["k"]))
     err = img - ref
-    out = {"skip": False, "actual": actual, "mse": float(np.mean(err ** 2)), "seconds": sec}
+    out = {"skip": False, "actual": actual, "mse": float(np.mean(err ** 2)),
+           "relmse": relmse(img, ref), "seconds": sec}
+    counts = getattr(scene.integrator(), "counts", None)       # an adaptive integrator's
+    if task.get("image") and counts is not None:
+        out["samples"] = (sum(counts) if isinstance(counts, tuple) else counts).astype(
+            np.float32)
     if task.get("spectrum"):
         f, p = radial_error_spectrum(err)
         out["spectrum"] = [f.tolist(), [None if not np.isfinite(v) else float(v) for v in p]]
     if task.get("image"):
         out["image"] = img.astype(np.float32)
     return out
+
+
+def relmse(img: np.ndarray, ref: np.ndarray) -> float:
+    """Mean relative squared error (x - ref)^2 / (ref^2 + 0.01) (Rousselle et al. 2011)."""
+    from trihex.plugins.allocation import REL_EPS
+    return float(np.mean((img - ref) ** 2 / (ref * ref + REL_EPS)))
 
 
 def radial_error_spectrum(err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

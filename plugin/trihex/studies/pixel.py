@@ -166,7 +166,7 @@ def sampler_fingerprint(label: str) -> str:
     key) for the built-ins; for trihex also its code (plugins, runtime, sampling) and table,
     so cells rendered by an older trihex are not taken for new ones."""
     kind, table, _ = rd.sampler_parts(label)
-    if kind != "trihex":
+    if kind != "trihex" and rd.adaptive_wrapper(label) is None:
         return kind
     import hashlib
 
@@ -203,7 +203,21 @@ def in_study(spec, sampler: str, spp: int, accepts: dict) -> bool:
     """Whether a cell is rendered: the sampler makes exactly ``spp``, and film mode only
     under a filter other than the box (with a box Mitsuba credits each sample to its lane's
     pixel, and the sampler falls back to its per-pixel sets: the cell would repeat trihex)."""
-    return accepts[(sampler, spp)] and not film_under_box(spec, sampler)
+    return accepts[(sampler, spp)] and not film_under_box(spec, sampler) and \
+        adaptive_fits(spec, sampler, spp)
+
+
+def adaptive_fits(spec, sampler: str, spp: int) -> bool:
+    """An adaptive label (``rd.adaptive_wrapper``) renders only under a filter other than
+    the box, at a budget its pilot can use (``trihex_adaptive``: >= 2 spp a pixel)."""
+    wrap = rd.adaptive_wrapper(sampler)
+    if wrap is None:
+        return True
+    if spec.filter == "box":
+        return False
+    share = float(wrap[1].get("pilot", 0.25))
+    s0 = round(share * spp)
+    return s0 >= 2 and spp - s0 >= 1
 
 
 def film_under_box(spec, sampler: str) -> bool:
@@ -355,7 +369,8 @@ def _spectrum_spp(spps) -> int:
 
 
 def _designated(sampler: str) -> bool:
-    return sampler in ("independent", "multijitter") or sampler.startswith("trihex")
+    return sampler in ("independent", "multijitter") or sampler.startswith("trihex") or \
+        rd.adaptive_wrapper(sampler) is not None
 
 
 def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
@@ -364,8 +379,10 @@ def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
     ``bias_check``) for trihex (keyed by scene), film and pixel mode (keyed 'SCENE|trihex-film',
     'SCENE|trihex-pixel';
     where the filter lets it run), cached in pixel_bias.json."""
-    jobs = [(spec, s) for s in ("trihex", rd.FILM_SAMPLER, rd.PIXEL_SAMPLER) if s in samplers
-            for spec in specs if not film_under_box(spec, s)]
+    jobs = [(spec, s) for s in samplers
+            if s in ("trihex", rd.FILM_SAMPLER, rd.PIXEL_SAMPLER)
+            or rd.adaptive_wrapper(s) is not None
+            for spec in specs if not film_under_box(spec, s) and adaptive_fits(spec, s, spp)]
     if renders <= 1 or not jobs:
         return {}
     path = out / "pixel_bias.json"
@@ -445,7 +462,7 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                                 counts["skipped"] += 1
                                 continue
                             key = scenefile.digest(spec.key, ref["key"], prints[s], spp, k,
-                                                   "cell-v1")
+                                                   "cell-v2")
                             mark = k == 0 and spp == sspp and _designated(s)
                             png = out / "images" / f"{spec.label}_{s}_{spp}spp.png"
                             if key in ledger.records:
@@ -466,13 +483,15 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                 rec = {"key": key, "scene": spec.label, "sampler": s, "spp": spp, "seed": k,
                        "filter": spec.filter, "res": spec.res_tag,
                        "ref_spp": refs[spec.label]["spp"], **{
-                           n: res[n] for n in ("skip", "mse", "seconds", "spectrum")
+                           n: res[n] for n in ("skip", "mse", "relmse", "seconds", "spectrum")
                            if n in res}}
                 ledger.append(rec)
                 counts["rendered"] += 1
                 if res.get("image") is not None:
                     save_png(png, res["image"])
                     write_exr(png.with_suffix(".exr"), res["image"])
+                if res.get("samples") is not None:
+                    save_samples_png(png.with_name(png.stem + "_samples.png"), res["samples"])
                 bar.update(1)
             bar.close()
             if extra:
@@ -496,11 +515,12 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                     continue
                 for k in range(seeds):
                     rec = ledger.records[scenefile.digest(spec.key, ref["key"], prints[s],
-                                                          spp, k, "cell-v1")]
+                                                          spp, k, "cell-v2")]
                     if rec.get("skip"):
                         continue
                     rows.append({"scene": spec.label, "sampler": s, "spp": spp, "seed": k,
-                                 "mse": rec["mse"], "seconds": rec["seconds"],
+                                 "mse": rec["mse"], "relmse": rec.get("relmse", math.nan),
+                                 "seconds": rec["seconds"],
                                  "filter": spec.filter, "res": spec.res_tag,
                                  "ref_spp": ref["spp"]})
                     if rec.get("spectrum"):
@@ -522,7 +542,8 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
         verdicts[spec.label] = verdict(summ, spec.label, target_mse)
     save_csv(out / "pixel.csv", CSV_COLUMNS,
              [[r["scene"], r["sampler"], r["spp"], r["seed"], f"{r['mse']:.6e}",
-               f"{r['seconds']:.4f}", r["filter"], r["res"], r["ref_spp"]] for r in rows])
+               f"{r['relmse']:.6e}", f"{r['seconds']:.4f}", r["filter"], r["res"],
+               r["ref_spp"]] for r in rows])
     summary = {"mean": summ, "bias": bias, "references": references,
                "verdicts": {k: v["text"] for k, v in verdicts.items()}, "cells": counts,
                "backend": backend_name, "threads": threads}
@@ -535,7 +556,8 @@ def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), see
                  cells=counts, backend=backend_name)
 
 
-CSV_COLUMNS = ["scene", "sampler", "spp", "seed", "mse", "seconds", "filter", "res", "ref_spp"]
+CSV_COLUMNS = ["scene", "sampler", "spp", "seed", "mse", "relmse", "seconds", "filter", "res",
+               "ref_spp"]
 
 
 def _report(out: Path, specs, samplers, rows, refs, spp: int, summary: dict) -> None:
@@ -549,11 +571,16 @@ def _report(out: Path, specs, samplers, rows, refs, spp: int, summary: dict) -> 
             exr = out / "images" / f"{spec.label}_{s}_{spp}spp.exr"
             if exr.is_file():
                 shown.images[s] = read_exr(exr)
+            where = exr.with_name(exr.stem + "_samples.png")
+            if where.is_file():
+                shown.samples[s] = where
         scenes[spec.label] = shown
     notes = list(summary["verdicts"].values()) + [
         f"reference {k}: {v['sampler']} {v['spp']} spp, noise {v['noise']:.3g}"
         for k, v in summary["references"].items() if v.get("noise") is not None]
-    write_report(out, "trihex pixel study", rows, ["pixel_study.png"], scenes, notes)
+    charts = ["pixel_study.png"] + (["pixel_study_relmse.png"]
+                                    if (out / "pixel_study_relmse.png").is_file() else [])
+    write_report(out, "trihex pixel study", rows, charts, scenes, notes)
 
 
 def time_to_mse(points: list[tuple[float, float]], target: float) -> float | None:
@@ -637,58 +664,89 @@ def save_png(path: Path, img: np.ndarray) -> None:
 
 
 def summarize(rows: list[dict]) -> dict:
-    """Mean MSE and seconds per (scene, sampler, spp)."""
+    """Mean MSE, relMSE and seconds per (scene, sampler, spp)."""
     out: dict = {}
     for r in rows:
         key = f"{r['scene']}|{r['sampler']}|{r['spp']}"
-        out.setdefault(key, []).append((r["mse"], r["seconds"]))
-    return {k: {"mse": float(np.mean([m for m, _ in v])), "seconds": float(np.mean([s for _, s in v])),
-                "n": len(v)} for k, v in out.items()}
+        out.setdefault(key, []).append((r["mse"], r.get("relmse", math.nan), r["seconds"]))
+    return {k: {"mse": float(np.mean([m for m, _, _ in v])),
+                "relmse": float(np.mean([e for _, e, _ in v])),
+                "seconds": float(np.mean([s for _, _, s in v])), "n": len(v)}
+            for k, v in out.items()}
+
+
+def save_samples_png(path: Path, counts: np.ndarray) -> None:
+    """Where an adaptive integrator put its samples: samples per pixel, a colour map with
+    its scale (atomically written)."""
+    from trihex.studies.figures import save_figure
+    h, w = counts.shape
+    fig, ax = plt.subplots(figsize=(4.0 * w / max(w, h) + 1.0, 4.0 * h / max(w, h)))
+    im = ax.imshow(counts, cmap="magma", interpolation="nearest")
+    ax.set_axis_off()
+    ax.set_title(f"samples per pixel (mean {counts.mean():.1f})", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
 
 
 def charts(out: Path, rows: list[dict], spectra: dict, scenes,
            time_label: str = "seconds (llvm_ad_rgb, 2 threads)", spectrum_spp: int = 16) -> None:
+    """pixel_study.png (MSE vs spp, vs time, error spectra) and, with relMSE in the rows,
+    pixel_study_relmse.png (relMSE vs spp and vs time)."""
+    _charts(out / "pixel_study.png", rows, spectra, scenes, time_label, spectrum_spp, "mse")
+    if any(np.isfinite(r.get("relmse", math.nan)) for r in rows):
+        _charts(out / "pixel_study_relmse.png", rows, {}, scenes, time_label, spectrum_spp,
+                "relmse")
+
+
+def _charts(path: Path, rows, spectra, scenes, time_label, spectrum_spp, metric) -> None:
     from trihex.studies.figures import save_figure
+    name = {"mse": "MSE", "relmse": "relMSE"}[metric]
+    nrows = 3 if metric == "mse" else 2
     summ = summarize(rows)
     labels = sorted({r["sampler"] for r in rows}, key=lambda s: (list(COLORS).index(s)
                     if s in COLORS else 99, s))
     extra = iter(("tab:orange", "tab:brown", "tab:pink", "tab:cyan", "k"))
     color = {lab: COLORS.get(lab) or next(extra, "k") for lab in labels}
-    fig, axes = plt.subplots(3, len(scenes), figsize=(4.2 * len(scenes), 11), squeeze=False)
+    fig, axes = plt.subplots(nrows, len(scenes), figsize=(4.2 * len(scenes), 3.7 * nrows),
+                             squeeze=False)
     for j, scene_name in enumerate(scenes):
-        ax_spp, ax_t, ax_s = axes[0, j], axes[1, j], axes[2, j]
+        ax_spp, ax_t = axes[0, j], axes[1, j]
+        ax_s = axes[2, j] if nrows == 3 else None
         for lab in labels:
             pts = sorted((int(k.split("|")[2]), v) for k, v in summ.items()
                          if k.startswith(f"{scene_name}|{lab}|"))
             if not pts:
                 continue
             spp = [p for p, _ in pts]
-            mse = [v["mse"] for _, v in pts]
+            mse = [v[metric] for _, v in pts]
             sec = [v["seconds"] for _, v in pts]
             style = dict(color=color[lab], marker="o", ms=3,
                          lw=2 if lab.startswith("trihex") else 1)
             ax_spp.loglog(spp, mse, label=lab, **style)
             ax_t.loglog(sec, mse, label=lab, **style)
-        for lab in labels:
-            if (scene_name, lab) in spectra:
-                f, p = spectra[(scene_name, lab)]
-                ax_s.semilogy(f, p, color=color[lab], label=lab)
-        ax_spp.set_title(f"{scene_name}: MSE vs spp")
+        ax_spp.set_title(f"{scene_name}: {name} vs spp")
         ax_spp.set_xlabel("samples per pixel")
-        ax_t.set_title("MSE vs render time")
+        ax_t.set_title(f"{name} vs render time")
         ax_t.set_xlabel(time_label, fontsize=8)
-        ax_s.set_title(f"error image spectrum, {spectrum_spp} spp")
-        ax_s.set_xlabel("frequency (cycles / pixel)")
         for ax in (ax_spp, ax_t):
-            ax.set_ylabel("MSE")
+            ax.set_ylabel(name)
             ax.grid(True, which="both", alpha=0.3)
             ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax_s.grid(True, alpha=0.3)
+        if ax_s is not None:
+            for lab in labels:
+                if (scene_name, lab) in spectra:
+                    f, p = spectra[(scene_name, lab)]
+                    ax_s.semilogy(f, p, color=color[lab], label=lab)
+            ax_s.set_title(f"error image spectrum, {spectrum_spp} spp")
+            ax_s.set_xlabel("frequency (cycles / pixel)")
+            ax_s.grid(True, alpha=0.3)
     handles = [matplotlib.lines.Line2D([], [], color=color[lab], marker="o", ms=3,
                                        lw=2 if lab.startswith("trihex") else 1, label=lab)
                for lab in labels]
     fig.legend(handles=handles, loc="upper center", ncol=len(labels), fontsize=9,
                frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
-    save_figure(fig, out / "pixel_study.png")
+    save_figure(fig, path)
     plt.close(fig)

@@ -45,10 +45,9 @@ def use_variant(variant: str = DEFAULT_VARIANT):
     except (ImportError, AttributeError, ValueError) as exc:
         raise RenderError(f"Mitsuba variant '{variant}' is unavailable; "
                           f"valid: {', '.join(mi.variants())}") from None
-    from trihex.plugins import envmap
-    from trihex.plugins import sampler
-    sampler.register()
-    envmap.register()
+    from trihex.plugins import adaptive_film, adaptive_stop, envmap, sampler
+    for plugin in (sampler, envmap, adaptive_film, adaptive_stop):
+        plugin.register()
     return mi
 
 
@@ -58,15 +57,32 @@ ADAPTIVE_LIGHT = "trihex_envmap"
 FILM_SAMPLER = "trihex-film"
 #: Study label of the trihex sampler in per-pixel mode (``mode="pixel"``).
 PIXEL_SAMPLER = "trihex-pixel"
+#: Study labels of the adaptive film samplers: the scene's integrator wrapped in
+#: ``trihex_adaptive`` (trihex sampler) or in ``adaptive_stop`` (multijitter), the
+#: '+NAME=VALUE' properties going to the wrapper.
+ADAPTIVE_SAMPLERS = {"trihex-adaptive": ("trihex_adaptive", "trihex"),
+                     "adaptive-stop": ("adaptive_stop", "multijitter")}
+
+
+def adaptive_wrapper(label: str) -> tuple[str, dict] | None:
+    """(wrapper integrator type, its properties) of an adaptive study label, else None."""
+    head, *opts = label.split("+")
+    kind = head.partition(":")[0]
+    if kind not in ADAPTIVE_SAMPLERS:
+        return None
+    return ADAPTIVE_SAMPLERS[kind][0], dict(o.partition("=")[::2] for o in opts)
 
 
 def sampler_parts(label: str) -> tuple[str, str, dict]:
     """(Mitsuba sampler type, table or '', extra string properties) of a study sampler
     label: a built-in name, or 'trihex[:TABLE]', 'trihex-film[:TABLE]' (``mode`` 'film'),
     'trihex-pixel[:TABLE]' (``mode`` 'pixel'), each with optional '+NAME=VALUE' properties
-    (e.g. 'trihex-film+dims=trihex')."""
+    (e.g. 'trihex-film+dims=trihex'); 'trihex-adaptive' and 'adaptive-stop' name the
+    sampler under their wrapper integrator (``adaptive_wrapper``)."""
     head, *opts = label.split("+")
     kind, _, table = head.partition(":")
+    if kind in ADAPTIVE_SAMPLERS:          # the '+' properties are the wrapper's
+        return ADAPTIVE_SAMPLERS[kind][1], table, {}
     props = dict(o.partition("=")[::2] for o in opts)
     mode = {FILM_SAMPLER: "film", PIXEL_SAMPLER: "pixel"}.get(kind)
     if mode is not None:

@@ -46,6 +46,7 @@ class Shown:
     spp: int
     images: dict = field(default_factory=dict)
     about: str = ""
+    samples: dict = field(default_factory=dict)    # sampler -> PNG of where samples went
 
 
 def write_png(path: Path, rgb8: np.ndarray) -> None:
@@ -125,6 +126,9 @@ def _scene_images(folder: Path, label: str, shown: Shown) -> dict:
         write_png(folder / names[s][0], _outline(im8, r, c, size))
         write_png(folder / names[s][1], _zoom(im8, r, c, size))
         write_png(folder / names[s][2], _error_image(errors[s], lo, hi))
+    for s, png in shown.samples.items():
+        names[f"{s}:samples"] = f"{safe}_{_slug(s)}_samples.png"
+        write_atomic(folder / names[f"{s}:samples"], Path(png).read_bytes())
     return {"names": names, "crop": (r, c, size), "scale": (lo, hi),
             "mse": {s: float(e.mean()) for s, e in errors.items()}}
 
@@ -133,9 +137,9 @@ def _table(rows: list[dict], samplers: list[str]) -> str:
     mean: dict = {}
     for r in rows:
         mean.setdefault((r["scene"], int(r["spp"]), r["sampler"]), []).append(
-            (float(r["mse"]), float(r["seconds"])))
-    cells = {k: (np.mean([m for m, _ in v]), np.mean([t for _, t in v]), len(v))
-             for k, v in mean.items()}
+            (float(r["mse"]), float(r["seconds"]), float(r.get("relmse", np.nan))))
+    cells = {k: (np.mean([m for m, _, _ in v]), np.mean([t for _, t, _ in v]), len(v),
+                 np.mean([e for _, _, e in v])) for k, v in mean.items()}
     keys = sorted({(s, p) for s, p, _ in cells}, key=lambda k: (k[0], k[1]))
     head = "".join(f"<th>{html.escape(s)}</th>" for s in samplers)
     out = [f"<table><tr><th>scene</th><th>spp</th>{head}</tr>"]
@@ -149,8 +153,13 @@ def _table(rows: list[dict], samplers: list[str]) -> str:
                 continue
             ratio = f" <b>×{v[0] / base[0]:.2f}</b>" if base and s != BASELINE else ""
             cls = ' class="win"' if base and s != BASELINE and v[0] < base[0] else ""
-            tds.append(f"<td{cls}>{v[0]:.3g}{ratio}<br><small>{v[1]:.3f} s, n={v[2]}</small>"
-                       "</td>")
+            rel = ""
+            if np.isfinite(v[3]):
+                rel = f"<br><small>relMSE {v[3]:.3g}" + (
+                    f" ×{v[3] / base[3]:.2f}" if base and s != BASELINE and base[3] > 0
+                    else "") + "</small>"
+            tds.append(f"<td{cls}>{v[0]:.3g}{ratio}{rel}<br><small>{v[1]:.3f} s, n={v[2]}"
+                       "</small></td>")
         out.append(f"<tr><td>{html.escape(scene)}</td><td>{spp}</td>{''.join(tds)}</tr>")
     out.append("</table>")
     return "\n".join(out)
@@ -175,8 +184,9 @@ def write_report(out: Path, title: str, rows: list[dict], charts: list[str],
              f"</title><style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"]
     parts += [f"<p>{html.escape(n)}</p>" for n in notes or []]
     parts.append(f"<h2>Mean MSE per render</h2><p>Each cell: the mean MSE against the "
-                 f"reference, its ratio to {BASELINE} (green: lower), the mean render time "
-                 f"and the number of renders.</p>" + _table(rows, samplers))
+                 f"reference, its ratio to {BASELINE} (green: lower), the relMSE "
+                 f"(x - ref)² / (ref² + 0.01) where measured, the mean render time and the "
+                 f"number of renders.</p>" + _table(rows, samplers))
     if charts:
         parts.append("<h2>Error against spp and against time</h2><div class='charts'>" +
                      "".join(f"<img src='{html.escape(c)}' alt='{html.escape(c)}'>"
@@ -207,6 +217,12 @@ def write_report(out: Path, title: str, rows: list[dict], charts: list[str],
                     cap = f"{s}: MSE {info['mse'][s]:.3g}" if row == "image" else ""
                 cells_html.append(f"<div><img src='report/{html.escape(name)}' "
                                   f"alt='{html.escape(s)} {row}'>{html.escape(cap)}</div>")
+        if shown.samples:                    # where the adaptive integrators' samples went
+            for s in cols:
+                name = info["names"].get(f"{s}:samples")
+                cells_html.append(f"<div><img src='report/{html.escape(name)}' alt='"
+                                  f"{html.escape(s)} samples'>{html.escape(s)}: samples per "
+                                  "pixel</div>" if name else "<div></div>")
         parts.append(f"<div class='grid' style='--n:{len(cols)}'>" + "".join(cells_html) +
                      "</div>")
     parts.append("</body></html>")

@@ -32,7 +32,7 @@ from pathlib import Path
 from trihex.errors import TrihexError
 from trihex.plugins.filmsize import sample_grid
 from trihex.resources import scenes_dir
-from trihex.studies.render import sampler_parts
+from trihex.studies.render import adaptive_wrapper, sampler_parts
 
 FILTERS = ("box", "gaussian")
 
@@ -234,7 +234,32 @@ def with_sampler(xml: str, sampler: str, spp: int, grid: tuple | None = None,
         ET.SubElement(new, "integer", name="film_width", value=str(int(grid[0])))
         ET.SubElement(new, "integer", name="film_height", value=str(int(grid[1])))
     sensor.insert(index, new)
+    wrap = adaptive_wrapper(sampler)
+    if wrap is not None:
+        _wrap_integrator(root, *wrap)
     return ET.tostring(root, encoding="unicode")
+
+
+_FLOAT_PROPS = ("pilot", "floor", "smoothing", "max_factor")
+
+
+def _wrap_integrator(root: ET.Element, kind: str, props: dict) -> None:
+    """Put the scene's integrator (Mitsuba's default ``path`` if it has none) inside an
+    ``<integrator type=kind>`` with ``props`` (floats, integers or strings by name)."""
+    old = next((c for c in root if c.tag == "integrator"), None)
+    index = list(root).index(old) if old is not None else 0
+    if old is None:
+        old = ET.Element("integrator", type="path")
+    else:
+        root.remove(old)
+    new = ET.Element("integrator", type=kind)
+    new.tail = old.tail or "\n"
+    for name, value in props.items():
+        tag = ("float" if name in _FLOAT_PROPS else
+               "integer" if re.fullmatch(r"-?\d+", value) else "string")
+        ET.SubElement(new, tag, name=name, value=value)
+    new.append(old)
+    root.insert(index, new)
 
 
 def trihex_takes_film() -> bool:
