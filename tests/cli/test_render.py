@@ -20,7 +20,7 @@ SUMMARY = re.compile(r"rendered (\S+): (\d+)x(\d+), (\d+) spp \((\d+) pass(?:es)
 
 def _summary(res) -> re.Match:
     assert res.returncode == 0, res.stderr
-    m = SUMMARY.search(res.stdout.strip().splitlines()[-1])
+    m = next(filter(None, map(SUMMARY.search, res.stdout.strip().splitlines())), None)
     assert m, res.stdout
     return m
 
@@ -128,3 +128,16 @@ def test06_a_sampler_error_at_render_time_is_one_line(tmp_path):
     one_line_error(res)
     assert "do not match the sensor's sample grid" in res.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.xml"]
+
+
+def test07_adaptive_renders_with_its_density_channel(tmp_path):
+    scene = str(scenes_dir() / "sky_object.xml")
+    res = run("render", scene, "--adaptive", "-D", "filter=gaussian", "-D", "res=32",
+              "--spp", "16", "-o", "a.exr", "--quiet", cwd=tmp_path)
+    assert _summary(res).group(2, 3, 4, 5) == ("32", "32", "16", "1")
+    assert re.search(r"trihex_adaptive: pilot 4096 samples, adaptive pass \d+ samples",
+                     res.stdout)
+    ch = _exr(tmp_path / "a.exr")
+    density = ch["sample_density"]
+    assert ch["RGB"].shape == (32, 32, 3) and density.shape[:2] == (32, 32)
+    assert abs(density.mean() / 16 - 1) < 0.25 and density.max() > 2 * density.min()

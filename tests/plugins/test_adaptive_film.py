@@ -74,6 +74,8 @@ def test04_lanes_and_chunks_keep_pixels_whole():
     order, rank, count = af.lanes_of(pix, 6)
     assert pix[order].tolist() == [0, 1, 1, 2, 5, 5, 5]
     assert rank.tolist() == [0, 0, 1, 0, 0, 1, 2] and count.tolist() == [1, 2, 2, 1, 3, 3, 3]
+    big = np.random.default_rng(1).integers(0, 1 << 21, 5000)          # two radix passes
+    assert (af.pixel_order(big, 1 << 21) == np.argsort(big, kind="stable")).all()
     spans = af.chunks(pix[order], limit=2)
     assert spans[0][0] == 0 and spans[-1][1] == 7
     for a, b in spans:

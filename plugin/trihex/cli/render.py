@@ -35,7 +35,10 @@ def add_render(sub) -> None:
     p.add_argument("--dims", help="the trihex sampler's later dimensions: cmj (default), "
                    "trihex")
     p.add_argument("--adaptive", action="store_true",
-                   help="adaptive film sampling (trihex_adaptive integrator)")
+                   help="adaptive film sampling: the scene's integrator inside "
+                   "trihex_adaptive (a pilot, then the samples where the pilot saw error; "
+                   "needs the trihex sampler and a non-box filter); adds the channel "
+                   "sample_density")
     p.add_argument("--res", type=resolution, metavar="WxH", help="film size (default: the file's)")
     p.add_argument("--seed", type=int, default=0, help="render seed (mi.render's for the first pass; default 0)")
     p.add_argument("--variant", default=None, help="Mitsuba variant (default llvm_ad_rgb)")
@@ -54,9 +57,6 @@ def run_render(args) -> None:
     from trihex.resources import scenes_dir
     from trihex.studies.render import DEFAULT_VARIANT
     from trihex.studies.renderjob import parse_defines
-    if args.adaptive:
-        raise TrihexError("--adaptive needs the trihex_adaptive integrator, which this "
-                          "version does not have yet; render without --adaptive")
     props = {}
     for name, valid in (("mode", MODES), ("dims", DIMS)):
         value = getattr(args, name)
@@ -91,7 +91,8 @@ def run_render(args) -> None:
     if note:
         print(note)
     job = load_job(path, spp=args.spp, sampler=args.sampler, props=props, params=params,
-                   sensor=args.sensor, res=args.res, passes=args.passes)
+                   sensor=args.sensor, res=args.res, passes=args.passes,
+                   adaptive=args.adaptive)
     t = time.perf_counter()
     image, names = render_job(job, args.seed, progress=not args.quiet)
     seconds = time.perf_counter() - t
@@ -101,3 +102,7 @@ def run_render(args) -> None:
     print(f"rendered {path.name}: {w}x{h}, {job.spp} spp ({passes}), sampler "
           f"{job.sampler}, {seconds:.1f} s, peak memory "
           f"{peak_memory_mb():.0f} MB -> {out}, {png}")
+    if args.adaptive:
+        pilot, rest = job.scene.integrator().last
+        print(f"trihex_adaptive: pilot {pilot} samples, adaptive pass {rest} samples "
+              "(where they went: the EXR's channel sample_density)")

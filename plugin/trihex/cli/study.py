@@ -343,8 +343,15 @@ def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None
               + (f"{v.get('relmse', np.nan):>10.3e} " if rel else "")
               + f"{v['seconds']:>8.3f} {ratio}")
     for key, b in bias.items():
+        sq = (f"; squared bias / noise {b['sq_bias_ratio']:.3f}" if "sq_bias_ratio" in b
+              else "")
         print(f"bias {key}: mean of {b['renders']} renders at {b['spp']} spp, "
-              f"z = {b['z_image']:+.2f}; pixels with |z| > 3: {100 * b['frac_pixels_3sigma']:.2f} %")
+              f"z = {b['z_image']:+.2f}; pixels with |z| > 3: "
+              f"{100 * b['frac_pixels_3sigma']:.2f} %{sq}")
+        if key.endswith("|multijitter") and "oracle_relmse" in b:
+            print(f"oracle {key.split('|')[0]}: an allocation knowing every pixel's variance "
+                  f"gives relMSE x{b['oracle_relmse']:.3f}, MSE x{b['oracle_mse']:.3f} of "
+                  f"uniform multijitter (from these {b['renders']} renders)")
 
 
 # ------------------------------------------------------------------------- pixel sets

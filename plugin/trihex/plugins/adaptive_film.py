@@ -61,6 +61,9 @@ _PROPS = ("pilot", "metric", "floor", "smoothing")
 CHUNK_LANES = 1 << 22
 #: The least pilot: a variance needs two samples a pixel.
 MIN_PILOT = 2
+#: The most samples of one render: every sample is held on the host until the film is
+#: splatted (about 40 bytes: position, pixel, rank, count, intensity, RGB, alpha).
+MAX_SAMPLES = 1 << 27
 DENSITY_AOV = "sample_density"
 
 
@@ -80,11 +83,31 @@ def pilot_split(spp: int, share: float) -> tuple[int, int]:
     return s0, spp - s0
 
 
+def pixel_order(pixel: np.ndarray, n_pixels: int) -> np.ndarray:
+    """The stable argsort of pixel ids, as one or two radix passes of 16 bits (numpy sorts
+    16-bit keys by radix, wider ones by comparison: ten times slower here)."""
+    if n_pixels <= 1 << 16:
+        return np.argsort(pixel.astype(np.uint16), kind="stable")
+    order = np.argsort((pixel & 0xFFFF).astype(np.uint16), kind="stable")
+    return order[np.argsort((pixel[order] >> 16).astype(np.uint16), kind="stable")]
+
+
+def check_budget(width: int, height: int, spp: int, share: float) -> tuple[int, int]:
+    """``pilot_split`` of the budget, after refusing renders of more than ``MAX_SAMPLES``
+    samples (one-line errors)."""
+    total = width * height * spp
+    if total > MAX_SAMPLES:
+        raise _error(f"{width}x{height} at {spp} spp is {total} samples, over the "
+                     f"{MAX_SAMPLES} one render holds (about 40 bytes each on the host): "
+                     "lower spp or the film size")
+    return pilot_split(spp, share)
+
+
 def lanes_of(pixel: np.ndarray, n_pixels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(order, rank, count) for points with the given pixel ids: ``order`` sorts them by
     pixel (stably), ``rank``/``count`` are each sorted point's index in its pixel and the
     pixel's count."""
-    order = np.argsort(pixel, kind="stable")
+    order = pixel_order(pixel, n_pixels)
     counts = np.bincount(pixel, minlength=n_pixels)
     start = np.concatenate([[0], np.cumsum(counts)])
     ps = pixel[order]
@@ -192,9 +215,9 @@ def make_integrator_class(mi, dr):
                 sensor = scene.sensors()[sensor]
             film, sampler = self._check(sensor)
             spp = int(spp) if spp else int(sampler.sample_count())
-            s0, s1 = pilot_split(spp, self.pilot)
             seed = int(seed) if not hasattr(seed, "numpy") else int(seed.numpy().ravel()[0])
             w, h = (int(v) for v in film.crop_size())
+            s0, s1 = check_budget(w, h, spp, self.pilot)
             film.prepare(self.aov_names())
             lut = sampler._table_call(load_lut, sampler.table)
             key = [int(sampler.base_seed), seed, 0xADA]
@@ -241,7 +264,8 @@ def make_integrator_class(mi, dr):
             img = np.zeros((side, side))
             img[:h, :w] = lam1
             plan = ExactSampler(float(s1) * w * h, from_image(img, "density"), lut)
-            xy = plan.sample_sets(1, seed=np.random.default_rng(key))[0] * side
+            xy = plan.sample_sets(1, seed=np.random.default_rng(key), by_score=False)[0]
+            xy *= side
             px = np.minimum(xy[:, 0].astype(np.int64), w - 1)
             py = np.minimum(xy[:, 1].astype(np.int64), h - 1)
             pixel = py * w + px

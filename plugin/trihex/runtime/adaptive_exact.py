@@ -102,9 +102,11 @@ class ExactSampler:
         return np.minimum(rho, self.intensity_cap)
 
     def sample_sets(self, sets: int, seed: int | np.random.Generator | None = 0,
-                    fixed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                    fixed: bool = False, by_score: bool = True
+                    ) -> tuple[np.ndarray, np.ndarray]:
         """``sets`` independent placements at once: (points (M, 2), set index (M,)),
-        ordered by set.
+        ordered by set, and within a set by score (``by_score=False``: in no particular
+        order, which skips a sort of every point; ``fixed`` needs the score order).
 
         ``fixed=False``: keep score key / rho < 1, E[count] = n and the intensity is exact.
         ``fixed=True``: keep each set's round(n) smallest scores (a global threshold t ~ 1,
@@ -113,12 +115,13 @@ class ExactSampler:
         candidate.
         """
         rng = np.random.default_rng(seed)
-        parts = [self._sets(min(BATCH, sets - b), rng, fixed) for b in range(0, sets, BATCH)]
+        parts = [self._sets(min(BATCH, sets - b), rng, fixed, by_score or fixed)
+                 for b in range(0, sets, BATCH)]
         offsets = np.cumsum([0] + [min(BATCH, sets - b) for b in range(0, sets, BATCH)])
         return (np.concatenate([p[0] for p in parts]),
                 np.concatenate([p[1] + o for p, o in zip(parts, offsets)]))
 
-    def _sets(self, sets: int, rng: np.random.Generator, fixed: bool
+    def _sets(self, sets: int, rng: np.random.Generator, fixed: bool, by_score: bool
               ) -> tuple[np.ndarray, np.ndarray]:
         """``sample_sets`` for one batch of placements."""
         lut, density = self.lut, self.density
@@ -198,7 +201,13 @@ class ExactSampler:
         if not xys:
             return np.zeros((0, 2)), np.zeros(0, np.int64)
         xy, score, own = np.concatenate(xys), np.concatenate(scores), np.concatenate(owners)
-        order = np.lexsort((score, own))
+        if by_score:
+            order = np.lexsort((score, own))
+        elif sets > 1:
+            order = np.argsort(own.astype(np.uint16 if sets <= 1 << 16 else np.int64),
+                               kind="stable")
+        else:
+            return xy, own
         xy, own = xy[order], own[order]
         if fixed:
             start = np.searchsorted(own, np.arange(sets))

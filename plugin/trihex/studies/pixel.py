@@ -379,16 +379,17 @@ def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
     ``bias_check``) for trihex (keyed by scene), film and pixel mode (keyed 'SCENE|trihex-film',
     'SCENE|trihex-pixel';
     where the filter lets it run), cached in pixel_bias.json."""
+    adaptive = any(rd.adaptive_wrapper(s) is not None for s in samplers)
     jobs = [(spec, s) for s in samplers
             if s in ("trihex", rd.FILM_SAMPLER, rd.PIXEL_SAMPLER)
-            or rd.adaptive_wrapper(s) is not None
+            or rd.adaptive_wrapper(s) is not None or (adaptive and s == REFERENCE_SAMPLER)
             for spec in specs if not film_under_box(spec, s) and adaptive_fits(spec, s, spp)]
     if renders <= 1 or not jobs:
         return {}
     path = out / "pixel_bias.json"
     cache = _read_json(path)
     keys = [scenefile.digest(spec.key, refs[spec.label]["key"], sampler_fingerprint(s), spp,
-                             renders, BIAS_SEED, "bias-v1") for spec, s in jobs]
+                             renders, BIAS_SEED, "bias-v2") for spec, s in jobs]
     todo = [j for j, key in enumerate(keys) if key not in cache]
     items = [(_image_task(jobs[j][0], jobs[j][1], spp, BIAS_SEED + SEED_STRIDE * k, variant),)
              for j in todo for k in range(renders)]
@@ -416,9 +417,24 @@ def bias_stats(imgs: np.ndarray, ref: np.ndarray, spp: int) -> dict:
     se = imgs.std(axis=0, ddof=1) / np.sqrt(renders)
     ok = se > 0
     zp = np.abs(imgs.mean(axis=0) - ref)[ok] / se[ok]
+    # per-pixel squared bias: mean (mean image - ref)^2 over what the renders' own noise
+    # gives it (1 when unbiased; a bias b adds b^2 / se^2)
+    sq = float(np.mean((imgs.mean(axis=0) - ref) ** 2) / np.mean(se ** 2)) if ok.any() \
+        else 1.0
     return {"renders": renders, "spp": spp, "z_image": float(z_img),
-            "frac_pixels_3sigma": float(np.mean(zp > 3)), "mean": float(means.mean()),
-            "reference_mean": float(ref.mean())}
+            "frac_pixels_3sigma": float(np.mean(zp > 3)), "sq_bias_ratio": sq,
+            "mean": float(means.mean()), "reference_mean": float(ref.mean()),
+            **oracle_stats(imgs, ref)}
+
+
+def oracle_stats(imgs: np.ndarray, ref: np.ndarray) -> dict:
+    """What an allocation that knew every pixel's variance could gain over these renders'
+    uniform one (``allocation.oracle_gain``), for relMSE and MSE, from the per-pixel
+    variance over the stack (its noise makes the figure slightly optimistic)."""
+    from trihex.plugins.allocation import REL_EPS, oracle_gain
+    var = imgs.var(axis=0, ddof=1)
+    return {"oracle_relmse": oracle_gain((var / (ref * ref + REL_EPS)).mean(axis=-1)),
+            "oracle_mse": oracle_gain(var.mean(axis=-1))}
 
 
 def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), seeds: int = 4,

@@ -30,7 +30,7 @@ from trihex.errors import TrihexError
 from trihex.fileio import write_with
 from trihex.studies.render import BUILTIN_SAMPLERS, RenderError
 from trihex.studies.scenefile import (_absolute_paths, _film, _parse, _resolver, _set_int,
-                                      choose_sensor, mitsuba_message)
+                                      _wrap_integrator, choose_sensor, mitsuba_message)
 
 #: Samplers ``trihex render`` takes: trihex, the scene's own, or Mitsuba's.
 SAMPLERS = ("trihex", "keep") + BUILTIN_SAMPLERS
@@ -111,9 +111,17 @@ def set_sampler(sensor: ET.Element, kind: str, spp: int | None, props: dict | No
 
 def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = None,
              params: dict | None = None, sensor: str | None = None,
-             res: tuple[int, int] | None = None, passes: int | None = None) -> Job:
-    """Parse, edit and load the scene (every error one line); a :class:`Job`."""
+             res: tuple[int, int] | None = None, passes: int | None = None,
+             adaptive: bool = False) -> Job:
+    """Parse, edit and load the scene (every error one line); a :class:`Job`. ``adaptive``:
+    the scene's integrator inside ``trihex_adaptive`` (one pass: it splits its own work)."""
     import mitsuba as mi
+    if adaptive and sampler != "trihex":
+        raise RenderError(f"--adaptive places the samples with the trihex sampler; it needs "
+                          f"--sampler trihex (got '{sampler}')")
+    if adaptive and passes not in (None, 1):
+        raise RenderError("--adaptive renders in one pass (trihex_adaptive splits its own "
+                          "work); drop --passes")
     if sampler not in SAMPLERS:
         raise RenderError(f"unknown sampler '{sampler}'; valid: {', '.join(SAMPLERS)}")
     if props and sampler != "trihex":
@@ -133,6 +141,8 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
         film = _film(chosen, path, True)
         _set_int(film, "width", res[0])
         _set_int(film, "height", res[1])
+    if adaptive:
+        _wrap_integrator(root, "trihex_adaptive", {})
     _absolute_paths(root, path.parent)
     xml = ET.tostring(root, encoding="unicode")
     used = {k: v for k, v in params.items() if _uses(xml, k)}   # the replaced sampler's go
@@ -150,6 +160,17 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
         raise RenderError(f"film {size[0]}x{size[1]} is over {MAX_PIXELS} pixels; "
                           "give a smaller --res")
     n = int(sensors[0].sampler().sample_count())
+    if adaptive:
+        from trihex.plugins.adaptive_film import check_budget
+        film = sensors[0].film()
+        if film.rfilter().is_box_filter():
+            raise RenderError(f"--adaptive needs a reconstruction filter other than the box "
+                              f"(scene {path} uses box): set <rfilter type=\"gaussian\"/>")
+        try:
+            check_budget(size[0], size[1], n, scene.integrator().pilot)
+        except Exception as exc:                # noqa: BLE001 - a PluginError, one line
+            raise RenderError(str(exc)) from None
+        return Job(scene, str(path), size, n, 1)
     if passes is None:
         passes = plan_passes(size[0] * size[1], n)
     elif n % passes:
