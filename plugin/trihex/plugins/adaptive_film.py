@@ -130,6 +130,15 @@ def chunks(pixel_sorted: np.ndarray, limit: int = CHUNK_LANES) -> list[tuple[int
     return out
 
 
+def pilot_moments(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) sample mean and variance per pixel from (H, W, 7) sums of RGB, of their
+    squares and of the count (pixels without samples: 0, 0)."""
+    n = np.maximum(sums[..., 6:7].astype(np.float64), 1)
+    mean = sums[..., 0:3] / n
+    var = sums[..., 3:6] / n - mean * mean
+    return mean, np.maximum(var, 0) * (n / np.maximum(n - 1, 1))
+
+
 def nested_integrator(mi, props, valid: tuple[str, ...], error):
     """The one nested C++ camera-ray integrator among ``props``; any other property not in
     ``valid`` is a one-line ``error``."""
@@ -182,7 +191,7 @@ def make_integrator_class(mi, dr):
                 raise _error(f"variant '{mi.variant()}' is scalar; the adaptive film set "
                              "needs a JIT variant (llvm_* or cuda_*)")
             self.nested = nested_integrator(mi, props, _PROPS, _error)
-            self.pilot = prop_float(props, "pilot", 0.25, _error)
+            self.pilot = prop_float(props, "pilot", 0.5, _error)
             if not 0 < self.pilot < 1:
                 raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
             self.metric = prop_str(props, "metric", "relmse", _error, METRICS)
@@ -231,20 +240,24 @@ def make_integrator_class(mi, dr):
                                                     counts0)).astype(np.uint32)
             cnt0 = np.repeat(counts0, counts0).astype(np.uint32)
             del fs
-            val0 = self._trace(scene, sensor, sampler, seed, pos0, pix0, rank0, cnt0, spp, 0)
+            stats = [dr.zeros(mi.Float, w * h) for _ in range(7)]   # the pilot's sums
+            val0 = self._trace(scene, sensor, sampler, seed, pos0, pix0, rank0, cnt0, spp, 0,
+                               stats=stats)
             # 2. the density
-            mean, var = self._pilot_stats(film, pos0, val0[:, :3])
+            mean, var = pilot_moments(np.stack([c.numpy() for c in stats], -1)
+                                      .reshape(h, w, 7))
+            del stats
             v = smooth(error_weight(mean, var, self.metric), self.smoothing)
             lam1 = allocate(v, float(s0), float(s1), self.floor)
-            # 3. the adaptive pass
+            # 3. the adaptive pass, splatted as it is traced (its weights are known)
             intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam1, w, h, s1, lut,
                                                                        key + [2])
             lam_at1 = s0 + intensity(pos1)
-            val1 = self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, lam_at1, 1)
-            # 4. one film: every sample weighted by 1 / (S0 + lambda1(x))
             block = film.create_block()
-            for pos, lam_at, val in ((pos0, s0 + intensity(pos0), val0), (pos1, lam_at1, val1)):
-                self._splat(block, film, pos, lam_at, val)
+            self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, lam_at1, 1,
+                        block=block)
+            # 4. the pilot into the same film: every sample weighted by 1 / (S0 + lambda1(x))
+            self._splat(block, film, pos0, s0 + intensity(pos0), val0)
             film.put_block(block)
             self.last = (len(pos0), len(pos1))
             self.density = s0 + lam1
@@ -276,39 +289,41 @@ def make_integrator_class(mi, dr):
 
             return intensity, xy[order], pixel[order], rank, count
 
-        def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch):
+        def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch,
+                   stats=None, block=None):
             """``camera.trace`` of film points sorted by pixel, in wavefronts of whole pixels
-            (a pixel's stratified set in one wavefront)."""
+            (a pixel's stratified set in one wavefront), in the same kernel: ``stats`` (7
+            per-pixel JIT sums: RGB, their squares, the count) accumulated, or the samples
+            splatted into ``block`` with weight 1 / lam. Returns [(first lane, last lane + 1,
+            evaluated columns)] (none when splatted)."""
             lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
             out = []
             for a, b in chunks(pixel):
-                sampler.seed_points(seed, pixel[a:b].astype(np.uint32), rank[a:b], count[a:b],
-                                    epoch)
-                out.append(camera.trace(mi, dr, scene, sensor, sampler, self.nested,
-                                        pos[a:b], lam[a:b]))
+                sampler.seed_points(seed, pixel[a:b], rank[a:b], count[a:b], epoch)
+                cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, pos[a:b],
+                                    lam[a:b], evaluate=False)
+                if block is not None:
+                    camera.splat(mi, block, sensor.film(), pos[a:b], cols, 1.0 / lam[a:b],
+                                 extra=(lam[a:b],))
+                    dr.eval(block.tensor())
+                    continue
+                if stats is not None:
+                    q = camera.jit_array(mi.UInt32, pixel[a:b], np.uint32)
+                    rgb = cols[:3]
+                    for t, v in zip(stats, rgb + [c * c for c in rgb] + [mi.Float(1.0)]):
+                        dr.scatter_reduce(dr.ReduceOp.Add, t, v, q)
+                    dr.schedule(stats)
+                dr.eval(cols)
+                out.append((a, b, cols))
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
-            return np.concatenate(out) if out else np.zeros((0, 4), np.float32)
+            return out
 
-        def _pilot_stats(self, film, pos, rgb):
-            """Per-pixel (H, W, 3) sample mean and variance of the pilot, through the
-            film's filter."""
-            block = mi.ImageBlock(film.crop_size(), film.crop_offset(), 7, film.rfilter())
-            for a, b in _spans(len(pos)):
-                c = rgb[a:b].astype(np.float64)
-                vals = [mi.Float(v.astype(np.float32)) for v in
-                        (c[:, 0], c[:, 1], c[:, 2], c[:, 0] ** 2, c[:, 1] ** 2, c[:, 2] ** 2,
-                         np.ones(b - a))]
-                block.put(camera.film_point(mi, film, pos[a:b]), vals)
-            t = block.tensor().numpy().astype(np.float64)
-            wgt = np.maximum(t[..., 6:7], 1e-30)
-            mean = t[..., 0:3] / wgt
-            return mean, t[..., 3:6] / wgt - mean * mean
-
-        def _splat(self, block, film, pos, lam, val):
-            """Splat (N, C) values at ``pos`` with weight 1 / lam, and lam as the density."""
-            for a, b in _spans(len(pos)):
-                camera.splat(mi, block, film, pos[a:b], val[a:b], 1.0 / lam[a:b],
-                             extra=(lam[a:b].astype(np.float32),))
+        def _splat(self, block, film, pos, lam, parts):
+            """Splat the traced columns at ``pos`` with weight 1 / lam, and lam as the
+            density channel."""
+            for a, b, cols in parts:
+                camera.splat(mi, block, film, pos[a:b], cols, 1.0 / lam[a:b],
+                             extra=(lam[a:b],))
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             return self.nested.sample(scene, sampler, ray, medium, active)

@@ -99,7 +99,7 @@ def make_integrator_class(mi, dr):
             if not jit:
                 raise _error(f"variant '{mi.variant()}' is scalar; use a JIT variant")
             self.nested = nested_integrator(mi, props, _PROPS, _error)
-            self.pilot = prop_float(props, "pilot", 0.25, _error)
+            self.pilot = prop_float(props, "pilot", 0.5, _error)
             if not 0 < self.pilot < 1:
                 raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
             self.pass_spp = prop_int(props, "pass_spp", 8, _error, low=1, high=1 << 16)
@@ -196,10 +196,11 @@ def make_integrator_class(mi, dr):
             u = sampler.next_2d()
             pos = np.stack([owner % w + u.x.numpy(), owner // w + u.y.numpy()], 1)
             spp_here = (n[pixels] + k).repeat(k)
-            val = camera.trace(mi, dr, scene, sensor, sampler, self.nested, pos, spp_here)
+            cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, pos, spp_here)
             box = film.rfilter().is_box_filter()
             splat_pos = np.floor(pos) + 0.5 if box else pos
-            camera.splat(mi, block, film, splat_pos, val, 1.0)
+            camera.splat(mi, block, film, splat_pos, cols, 1.0)
+            val = np.stack([c.numpy() for c in cols[:3]], 1)
             rank = np.tile(np.arange(k), len(pixels)) + np.repeat(n[pixels], k)
             even = rank % 2 == 0
             for c in range(3):

@@ -355,7 +355,9 @@ def make_sampler_class(mi, dr):
             self.dim = self._opaque(0)
             self.epoch = self._opaque(epoch)
             self.film_active, self._fs, self._calls = False, None, 0
-            self.points = (mi.UInt32(pixel), mi.UInt32(rank), mi.UInt32(count))
+            from trihex.plugins.camera import jit_array
+            self.points = tuple(a if isinstance(a, mi.UInt32) else
+                                jit_array(mi.UInt32, a, np.uint32) for a in (pixel, rank, count))
 
         def _points_next(self, dims: int):
             from trihex.plugins import strata
