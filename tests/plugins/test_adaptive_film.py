@@ -84,7 +84,7 @@ def test04_lanes_and_chunks_keep_pixels_whole():
 
 def test05_pilot_split_refuses_small_budgets():
     assert af.pilot_split(16, 0.25) == (4, 12)
-    with pytest.raises(PluginError, match=r"trihex_adaptive: a budget of 4 spp .* use >= 8 spp"):
+    with pytest.raises(PluginError, match=r"trihex_adaptive: a budget of 4 spp .* use >= 16 spp"):
         af.pilot_split(4, 0.25)
 
 
@@ -166,7 +166,7 @@ def test10_bad_set_ups_are_one_line_errors(llvm, change, match):
         return str(cause)
 
     assert match in cause_of(mi.load_dict(_scene(**change)), 16)
-    assert "a budget of 2 spp" in cause_of(mi.load_dict(_scene()), 2)
+    assert "a budget of 4 spp" in cause_of(mi.load_dict(_scene()), 4)
 
 
 @llvm_only

@@ -72,14 +72,16 @@ def _error(message: str) -> PluginError:
 
 
 def pilot_split(spp: int, share: float) -> tuple[int, int]:
-    """(pilot spp S0, adaptive spp S - S0) of a budget; a budget too small for a pilot of
-    ``MIN_PILOT`` plus an adaptive pass is a one-line error."""
-    s0 = int(round(share * spp))
-    if s0 < MIN_PILOT or spp - s0 < 1:
-        least = int(np.ceil(MIN_PILOT / min(share, 1 - share)))
+    """(pilot spp S0, adaptive spp S - S0) of a budget, S0 even (two halves); a budget too
+    small for two pilot halves of ``MIN_PILOT`` and two adaptive halves of >= 1 spp is a
+    one-line error."""
+    s0 = 2 * int(round(share * spp / 2))
+    if s0 < 2 * MIN_PILOT or spp - s0 < 2:
+        least = int(max(np.ceil(2 * MIN_PILOT / share), np.ceil(2 / (1 - share))))
         raise _error(f"a budget of {spp} spp leaves a pilot of {s0} spp and {spp - s0} for "
-                     f"the adaptive pass; the pilot needs >= {MIN_PILOT} spp and the "
-                     f"adaptive pass >= 1: use >= {least} spp or another 'pilot' share")
+                     f"the adaptive pass; the pilot's two halves need >= {MIN_PILOT} spp "
+                     f"each and the adaptive pass >= 2: use >= {least} spp or another "
+                     "'pilot' share")
     return s0, spp - s0
 
 
@@ -131,12 +133,11 @@ def chunks(pixel_sorted: np.ndarray, limit: int = CHUNK_LANES) -> list[tuple[int
 
 
 def pilot_moments(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W, 3) sample mean and variance per pixel from (H, W, 7) sums of RGB, of their
-    squares and of the count (pixels without samples: 0, 0)."""
-    n = np.maximum(sums[..., 6:7].astype(np.float64), 1)
-    mean = sums[..., 0:3] / n
-    var = sums[..., 3:6] / n - mean * mean
-    return mean, np.maximum(var, 0) * (n / np.maximum(n - 1, 1))
+    """(H, W, 3) sample mean and variance per pixel from (H, W, 7) filter-weighted sums of
+    RGB, of their squares and of the weights (pixels without samples: 0, 0)."""
+    wgt = np.maximum(sums[..., 6:7].astype(np.float64), 1e-30)
+    mean = sums[..., 0:3] / wgt
+    return mean, np.maximum(sums[..., 3:6] / wgt - mean * mean, 0)
 
 
 def nested_integrator(mi, props, valid: tuple[str, ...], error):
@@ -218,7 +219,6 @@ def make_integrator_class(mi, dr):
 
         # -- rendering ---------------------------------------------------------------
         def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
-            from trihex.plugins.film import film_set
             from trihex.runtime.lut import load_lut
             if isinstance(sensor, int):
                 sensor = scene.sensors()[sensor]
@@ -227,45 +227,74 @@ def make_integrator_class(mi, dr):
             seed = int(seed) if not hasattr(seed, "numpy") else int(seed.numpy().ravel()[0])
             w, h = (int(v) for v in film.crop_size())
             s0, s1 = check_budget(w, h, spp, self.pilot)
-            film.prepare(self.aov_names())
+            h0 = s0 // 2
+            names = self.aov_names()
+            film.prepare(names)
             lut = sampler._table_call(load_lut, sampler.table)
             key = [int(sampler.base_seed), seed, 0xADA]
-            # 1. the pilot: a uniform film set
-            fs = film_set(w, h, s0, key + [0], lut)
-            rng = np.random.default_rng(key + [1])
-            pos0 = fs.lane_points(rng.random((fs.count, 2)))
-            pix0 = fs.pixels_of_points()
-            counts0 = fs.counts()
-            rank0 = (np.arange(fs.count) - np.repeat(fs.start[:-1].astype(np.int64),
-                                                    counts0)).astype(np.uint32)
-            cnt0 = np.repeat(counts0, counts0).astype(np.uint32)
-            del fs
-            stats = [dr.zeros(mi.Float, w * h) for _ in range(7)]   # the pilot's sums
-            val0 = self._trace(scene, sensor, sampler, seed, pos0, pix0, rank0, cnt0, spp, 0,
-                               stats=stats)
-            # 2. the density
-            mean, var = pilot_moments(np.stack([c.numpy() for c in stats], -1)
-                                      .reshape(h, w, 7))
-            del stats
-            v = smooth(error_weight(mean, var, self.metric), self.smoothing)
-            lam1 = allocate(v, float(s0), float(s1), self.floor)
-            # 3. the adaptive pass, splatted as it is traced (its weights are known)
-            intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam1, w, h, s1, lut,
-                                                                       key + [2])
-            lam_at1 = s0 + intensity(pos1)
-            block = film.create_block()
-            self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, lam_at1, 1,
-                        block=block)
-            # 4. the pilot into the same film: every sample weighted by 1 / (S0 + lambda1(x))
-            self._splat(block, film, pos0, s0 + intensity(pos0), val0)
-            film.put_block(block)
-            self.last = (len(pos0), len(pos1))
-            self.density = s0 + lam1
-            self.counts = (counts0.reshape(h, w),
-                           np.bincount(pix1, minlength=w * h).reshape(h, w))
-            mi.Log(mi.LogLevel.Info, f"{PLUGIN}: pilot {len(pos0)} samples ({s0} spp), "
-                                     f"adaptive {len(pos1)} samples ({s1} spp expected)")
+            # 1. two independent pilot halves: uniform film sets of S0 / 2, their moments
+            pilots = [self._pilot(scene, sensor, sampler, seed, key + [k], lut, w, h, h0, spp, k)
+                      for k in (0, 1)]
+            # 2. each half's density from the other half's pilot (cross-fitting: a sample's
+            #    weight never depends on its own value)
+            lams = [allocate(smooth(error_weight(*pilots[1 - k][2], self.metric),
+                                    self.smoothing), float(h0), s1 / 2, self.floor)
+                    for k in (0, 1)]
+            images, realised = [], np.zeros(w * h, np.int64)
+            for k in (0, 1):
+                pos0, _, _, parts = pilots[k]
+                # 3. the half's adaptive pass, splatted as it is traced
+                intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(
+                    lams[k], w, h, s1 / 2, lut, key + [2 + k])
+                block = film.create_block()
+                self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1,
+                            h0 + intensity(pos1), 2 + k, block=block)
+                # 4. the half's pilot into the same block: weights 1 / (S0/2 + lambda1(x))
+                self._splat(block, film, pos0, h0 + intensity(pos0), parts)
+                film.prepare(names)
+                film.put_block(block)
+                images.append(film.develop())
+                realised += np.bincount(pix1, minlength=w * h)
+                del block, parts
+            # 5. the two halves' mean (fixed weights); the density channel is their sum
+            self._put_image(film, names, images)
+            self.last = (sum(len(p[0]) for p in pilots), int(realised.sum()))
+            self.density = s0 + lams[0] + lams[1]
+            self.counts = ((pilots[0][1] + pilots[1][1]).reshape(h, w), realised.reshape(h, w))
+            mi.Log(mi.LogLevel.Info, f"{PLUGIN}: pilot {self.last[0]} samples ({s0} spp), "
+                                     f"adaptive {self.last[1]} samples ({s1} spp expected)")
             return film.develop() if develop else None
+
+        def _pilot(self, scene, sensor, sampler, seed, key, lut, w, h, spw, spp, k):
+            """One pilot half: a uniform film set of ``spw`` samples a pixel, traced;
+            (positions, counts per pixel, (mean, variance) per pixel, traced parts)."""
+            from trihex.plugins.film import film_set
+            film = sensor.film()
+            fs = film_set(w, h, spw, key, lut)
+            pos = fs.lane_points(np.random.default_rng(key + [1]).random((fs.count, 2)))
+            pix = fs.pixels_of_points()
+            counts = fs.counts()
+            rank = (np.arange(fs.count) - np.repeat(fs.start[:-1].astype(np.int64), counts)
+                    ).astype(np.uint32)
+            cnt = np.repeat(counts, counts).astype(np.uint32)
+            del fs
+            stats = mi.ImageBlock(film.crop_size(), film.crop_offset(), 7, film.rfilter())
+            parts = self._trace(scene, sensor, sampler, seed, pos, pix, rank, cnt, spp, k,
+                                stats=stats)
+            moments = pilot_moments(stats.tensor().numpy().astype(np.float64))
+            return pos, counts, moments, parts
+
+        def _put_image(self, film, names, images):
+            """The film's content becomes the mean of the halves' developed images, their
+            density channels summed (so ``film.bitmap()`` and ``develop()`` agree)."""
+            a, b = (np.asarray(t, np.float64) for t in images)
+            img = 0.5 * (a + b)
+            img[..., -1] = a[..., -1] + b[..., -1]
+            base = 4 if mi.has_flag(film.flags(), mi.FilmFlags.Alpha) else 3
+            full = np.concatenate([img[..., :base], np.ones(img.shape[:2] + (1,)),
+                                   img[..., base:]], -1).astype(np.float32)
+            film.prepare(names)
+            film.put_block(mi.ImageBlock(mi.TensorXf(full), film.crop_offset()))
 
         def _adaptive_points(self, lam1, w, h, s1, lut, key):
             """The adaptive pass's intensity (a function of (N, 2) pixel-unit points, in
@@ -307,12 +336,11 @@ def make_integrator_class(mi, dr):
                                  extra=(lam[a:b],))
                     dr.eval(block.tensor())
                     continue
-                if stats is not None:
-                    q = camera.jit_array(mi.UInt32, pixel[a:b], np.uint32)
+                if stats is not None:          # through the film's filter, in this kernel
                     rgb = cols[:3]
-                    for t, v in zip(stats, rgb + [c * c for c in rgb] + [mi.Float(1.0)]):
-                        dr.scatter_reduce(dr.ReduceOp.Add, t, v, q)
-                    dr.schedule(stats)
+                    stats.put(camera.film_point(mi, sensor.film(), pos[a:b]),
+                              rgb + [c * c for c in rgb] + [mi.Float(1.0)])
+                    dr.schedule(stats.tensor())
                 dr.eval(cols)
                 out.append((a, b, cols))
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)

@@ -209,15 +209,23 @@ def in_study(spec, sampler: str, spp: int, accepts: dict) -> bool:
 
 def adaptive_fits(spec, sampler: str, spp: int) -> bool:
     """An adaptive label (``rd.adaptive_wrapper``) renders only under a filter other than
-    the box, at a budget its pilot can use (``trihex_adaptive``: >= 2 spp a pixel)."""
+    the box, at a budget its pilot can use (``adaptive_film.pilot_split``; ``adaptive_stop``:
+    something left after the pilot)."""
+    from trihex.plugins.adaptive_film import pilot_split
+    from trihex.plugins.registry import PluginError
     wrap = rd.adaptive_wrapper(sampler)
     if wrap is None:
         return True
     if spec.filter == "box":
         return False
-    share = float(wrap[1].get("pilot", 0.25))
-    s0 = round(share * spp)
-    return s0 >= 2 and spp - s0 >= 1
+    share = float(wrap[1].get("pilot", 0.5))
+    if wrap[0] == "adaptive_stop":
+        return max(2, round(share * spp)) < spp
+    try:
+        pilot_split(spp, share)
+    except PluginError:
+        return False
+    return True
 
 
 def film_under_box(spec, sampler: str) -> bool:
