@@ -135,7 +135,7 @@ def test07_adaptive_renders_with_its_density_channel(tmp_path):
     res = run("render", scene, "--adaptive", "-D", "filter=gaussian", "-D", "res=32",
               "--spp", "16", "-o", "a.exr", "--quiet", cwd=tmp_path)
     assert _summary(res).group(2, 3, 4, 5) == ("32", "32", "16", "1")
-    assert re.search(r"trihex_adaptive: pilot 8192 samples, adaptive pass \d+ samples",
+    assert re.search(r"trihex_adaptive: pilot 4096 samples, adaptive pass \d+ samples",
                      res.stdout)
     ch = _exr(tmp_path / "a.exr")
     density = ch["sample_density"]

@@ -96,7 +96,7 @@ def test06_constant_radiance_renders_exactly_constant(llvm):
     img = np.array(mi.render(sc, spp=16, seed=2))
     assert np.abs(img[..., :3] - [0.3, 0.5, 0.7]).max() < 1e-5
     integ = sc.integrator()
-    assert "pilot 3072 samples" in str(integ)        # 24 x 16 x 8 exactly
+    assert "pilot 1536 samples" in str(integ)        # 24 x 16 x 4 exactly
     assert integ.last[1] > 0
 
 
@@ -109,13 +109,13 @@ def test07_density_follows_the_request_and_keeps_the_floor(llvm):
     integ = sc.integrator()
     lam = integ.density                                  # expected samples per pixel
     assert lam.mean() == pytest.approx(32.0, rel=1e-6)
-    assert lam.min() == pytest.approx(16 + 0.2 * 16, rel=1e-6)
+    assert lam.min() == pytest.approx(8 + 0.2 * 24, rel=1e-6)
     assert lam.max() > 3 * lam.min()
     # the film's density channel sees the same map (filter-weighted harmonic mean)
     ch = img[..., -1]
     assert np.corrcoef(ch.ravel(), lam.ravel())[0, 1] > 0.9
     # realised counts of the adaptive pass per region: within 5 sigma of the request
-    lam1 = lam - 16
+    lam1 = lam - 8
     assert (integ.counts[0] >= 1).all()
     cnt = integ.counts[1]
     for mask in (lam1 > 2 * lam1.min(), lam1 <= 1.0001 * lam1.min()):

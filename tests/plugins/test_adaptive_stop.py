@@ -46,7 +46,7 @@ def test02_spends_exactly_the_budget_where_the_error_is(llvm):
     img = np.array(mi.render(sc, seed=3))
     integ = sc.integrator()
     assert integ.counts.sum() == 36 * 24 * 16                     # multijitter makes 36
-    assert integ.counts.min() >= 16      # the pilot: the most multijitter makes <= 18
+    assert integ.counts.min() >= 9       # the pilot: a quarter of 36 (3 x 3)
     assert np.isfinite(img).all() and img.shape == (16, 24, 3)
     # the constant background converges at once: the sphere's pixels get more
     assert integ.counts[8, 12] > np.median(integ.counts[:, :3])

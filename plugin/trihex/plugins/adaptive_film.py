@@ -8,7 +8,7 @@
      or any other C++ camera-ray integrator. (Required)
  * - pilot
    - |float|
-   - Share of the budget spent on the uniform pilot pass, in (0, 1). (Default: 0.25)
+   - Share of the budget spent on the pilot (two uniform halves), in (0, 1). (Default: 0.25)
  * - metric
    - |string|
    - The error the allocation minimises: ``relmse`` ((x - ref)^2 / (ref^2 + 0.01)) or
@@ -16,7 +16,7 @@
  * - floor
    - |float|
    - The adaptive pass's least density, as a fraction of its mean, in (0, 1]: no region
-     goes unsampled. (Default: 0.1)
+     goes unsampled. (Default: 0.3)
  * - smoothing
    - |float|
    - Standard deviation (pixels) of the Gaussian that smooths the pilot's error estimate.
@@ -26,22 +26,25 @@ The budget is Mitsuba's: ``mi.render(scene, spp=S)`` or the sensor's sampler's
 ``sample_count`` is the mean number of samples per pixel. The sampler must be ``trihex``
 (JIT variant, any filter but the box):
 
-1. **Pilot.** A uniform trihex film set of S0 = round(pilot S) samples per pixel
-   (``trihex.plugins.film``) is traced; the film's filter splats each channel and its
-   square, which give every pixel's sample mean and variance.
+1. **Pilot.** Two independent uniform trihex film sets A and B of S0 / 2 samples a pixel
+   each, S0 = pilot S (``trihex.plugins.film``); the film's filter splats each channel and
+   its square: every pixel's sample mean and variance, per half.
 2. **Density.** ``trihex.plugins.allocation``: the metric's per-sample error v, smoothed,
    and the intensity lambda = max(S0 + f, c sqrt(v)) that minimises sum v / lambda for the
-   budget (f: the floor).
+   budget (f: the floor), from both halves (lambda, the pass's) and from each alone
+   (lambda_A, lambda_B: weights only).
 3. **Adaptive pass.** The rest of the budget, (S - S0) W H expected samples, as one
-   exact-intensity adaptive trihex set (``trihex.runtime.adaptive_exact``) with intensity
-   lambda - S0. The later dimensions of every sample are stratified for its pixel's actual
-   count (``trihex.plugins.strata``).
-4. **Combining.** The two passes are one point process of known intensity lambda(x) (a
-   function of the pilot only). Every sample is splatted with weight 1 / lambda(x) in its
-   value and in the film's weight channel, so the film's ratio sum k f / lambda / sum k /
-   lambda is consistent, as Mitsuba's own film is, and a constant image stays exactly
-   constant. The pilot's samples are kept (host memory, float32) and splatted once lambda
-   is known.
+   exact-intensity adaptive trihex set (``trihex.runtime.adaptive_exact``) of intensity
+   lambda - S0. Its later dimensions are stratified for each pixel's actual count
+   (``trihex.plugins.strata``).
+4. **Combining.** Multiple importance sampling with a partition of unity fixed by the
+   pilot: m_A(x) = (S0/2) / (S0 + lambda1_B(x)) (lambda1 = lambda - S0) depends on B only,
+   m_B on A only, m_Y = 1 - m_A - m_B. Each sample
+   is splatted with weight m / (its technique's intensity), in its value and in the film's
+   weight channel, so the film's ratio is consistent as Mitsuba's own is, no sample's weight
+   depends on its own value (reusing one pilot's values in its own weights biased the
+   image: docs/results.md), and a constant image stays exactly constant. The pilot's traced
+   values stay on the JIT side until the weights are known.
 
 Outputs: the film's channels of the nested integrator, plus an AOV ``sample_density``
 (samples per pixel area, as the film's filter sees them); ``str()`` names the last
@@ -192,11 +195,11 @@ def make_integrator_class(mi, dr):
                 raise _error(f"variant '{mi.variant()}' is scalar; the adaptive film set "
                              "needs a JIT variant (llvm_* or cuda_*)")
             self.nested = nested_integrator(mi, props, _PROPS, _error)
-            self.pilot = prop_float(props, "pilot", 0.5, _error)
+            self.pilot = prop_float(props, "pilot", 0.25, _error)
             if not 0 < self.pilot < 1:
                 raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
             self.metric = prop_str(props, "metric", "relmse", _error, METRICS)
-            self.floor = prop_float(props, "floor", 0.1, _error)
+            self.floor = prop_float(props, "floor", 0.3, _error)
             if not 0 < self.floor <= 1:
                 raise _error(f"property 'floor' must be in (0, 1] (got {self.floor})")
             self.smoothing = prop_float(props, "smoothing", 1.0, _error, low=0.0)
@@ -232,42 +235,46 @@ def make_integrator_class(mi, dr):
             film.prepare(names)
             lut = sampler._table_call(load_lut, sampler.table)
             key = [int(sampler.base_seed), seed, 0xADA]
-            # 1. two independent pilot halves: uniform film sets of S0 / 2, their moments
+            # 1. two independent pilot halves A, B: uniform film sets of S0 / 2 each
             pilots = [self._pilot(scene, sensor, sampler, seed, key + [k], lut, w, h, h0, spp, k)
                       for k in (0, 1)]
-            # 2. each half's density from the other half's pilot (cross-fitting: a sample's
-            #    weight never depends on its own value)
-            lams = [allocate(smooth(error_weight(*pilots[1 - k][2], self.metric),
-                                    self.smoothing), float(h0), s1 / 2, self.floor)
-                    for k in (0, 1)]
-            images, realised = [], np.zeros(w * h, np.int64)
-            for k in (0, 1):
-                pos0, _, _, parts = pilots[k]
-                # 3. the half's adaptive pass, splatted as it is traced
-                intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(
-                    lams[k], w, h, s1 / 2, lut, key + [2 + k])
-                block = film.create_block()
-                self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1,
-                            h0 + intensity(pos1), 2 + k, block=block)
-                # 4. the half's pilot into the same block: weights 1 / (S0/2 + lambda1(x))
-                self._splat(block, film, pos0, h0 + intensity(pos0), parts)
-                film.prepare(names)
-                film.put_block(block)
-                images.append(film.develop())
-                realised += np.bincount(pix1, minlength=w * h)
-                del block, parts
-            # 5. the two halves' mean (fixed weights); the density channel is their sum
-            self._put_image(film, names, images)
-            self.last = (sum(len(p[0]) for p in pilots), int(realised.sum()))
-            self.density = s0 + lams[0] + lams[1]
-            self.counts = ((pilots[0][1] + pilots[1][1]).reshape(h, w), realised.reshape(h, w))
+
+            def density(sums):                 # the adaptive intensity a pilot asks for
+                v = smooth(error_weight(*pilot_moments(sums), self.metric), self.smoothing)
+                return allocate(v, float(s0), float(s1), self.floor)
+
+            lam = density(pilots[0][2] + pilots[1][2])          # both halves: the pass
+            lam_ab = [density(p[2]) for p in pilots]            # each alone: MIS weights
+            # 2. the adaptive pass (intensity lam), splatted as it is traced with its MIS
+            #    weight m_Y / lam, m_Y = 1 - m_A - m_B (module docs)
+            intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam, w, h, s1, lut,
+                                                                       key + [2])
+
+            def m_half(k, pts):                # m_A: S0/2 / (S0 + lam_B), B alike
+                return h0 / (s0 + lam_ab[1 - k].ravel()[self._pixel_of(pts, w, h)])
+
+            lam_y = intensity(pos1)
+            m_y = 1.0 - m_half(0, pos1) - m_half(1, pos1)
+            block = film.create_block()
+            self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, s0 + lam_y, 2,
+                        block=block, weight=m_y / lam_y)
+            # 3. each pilot half with weight m_A / (S0 / 2): its own values never enter it
+            for k, (pos0, _, _, parts) in enumerate(pilots):
+                self._splat(block, film, pos0, m_half(k, pos0) / h0,
+                            s0 + intensity(pos0), parts)
+            film.put_block(block)
+            self.last = (sum(len(p[0]) for p in pilots), len(pos1))
+            self.density = s0 + lam
+            self.counts = ((pilots[0][1] + pilots[1][1]).reshape(h, w),
+                           np.bincount(pix1, minlength=w * h).reshape(h, w))
             mi.Log(mi.LogLevel.Info, f"{PLUGIN}: pilot {self.last[0]} samples ({s0} spp), "
                                      f"adaptive {self.last[1]} samples ({s1} spp expected)")
             return film.develop() if develop else None
 
         def _pilot(self, scene, sensor, sampler, seed, key, lut, w, h, spw, spp, k):
             """One pilot half: a uniform film set of ``spw`` samples a pixel, traced;
-            (positions, counts per pixel, (mean, variance) per pixel, traced parts)."""
+            (positions, counts per pixel, (H, W, 7) filtered sums for ``pilot_moments``,
+            traced parts)."""
             from trihex.plugins.film import film_set
             film = sensor.film()
             fs = film_set(w, h, spw, key, lut)
@@ -281,20 +288,12 @@ def make_integrator_class(mi, dr):
             stats = mi.ImageBlock(film.crop_size(), film.crop_offset(), 7, film.rfilter())
             parts = self._trace(scene, sensor, sampler, seed, pos, pix, rank, cnt, spp, k,
                                 stats=stats)
-            moments = pilot_moments(stats.tensor().numpy().astype(np.float64))
-            return pos, counts, moments, parts
+            return pos, counts, stats.tensor().numpy().astype(np.float64), parts
 
-        def _put_image(self, film, names, images):
-            """The film's content becomes the mean of the halves' developed images, their
-            density channels summed (so ``film.bitmap()`` and ``develop()`` agree)."""
-            a, b = (np.asarray(t, np.float64) for t in images)
-            img = 0.5 * (a + b)
-            img[..., -1] = a[..., -1] + b[..., -1]
-            base = 4 if mi.has_flag(film.flags(), mi.FilmFlags.Alpha) else 3
-            full = np.concatenate([img[..., :base], np.ones(img.shape[:2] + (1,)),
-                                   img[..., base:]], -1).astype(np.float32)
-            film.prepare(names)
-            film.put_block(mi.ImageBlock(mi.TensorXf(full), film.crop_offset()))
+        @staticmethod
+        def _pixel_of(pts: np.ndarray, w: int, h: int) -> np.ndarray:
+            px = np.clip(pts[:, 0].astype(np.int64), 0, w - 1)
+            return np.clip(pts[:, 1].astype(np.int64), 0, h - 1) * w + px
 
         def _adaptive_points(self, lam1, w, h, s1, lut, key):
             """The adaptive pass's intensity (a function of (N, 2) pixel-unit points, in
@@ -319,11 +318,12 @@ def make_integrator_class(mi, dr):
             return intensity, xy[order], pixel[order], rank, count
 
         def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch,
-                   stats=None, block=None):
+                   stats=None, block=None, weight=None):
             """``camera.trace`` of film points sorted by pixel, in wavefronts of whole pixels
             (a pixel's stratified set in one wavefront), in the same kernel: ``stats`` (7
             per-pixel JIT sums: RGB, their squares, the count) accumulated, or the samples
-            splatted into ``block`` with weight 1 / lam. Returns [(first lane, last lane + 1,
+            splatted into ``block`` with ``weight`` and ``lam`` (the local spp) as the density
+            channel. Returns [(first lane, last lane + 1,
             evaluated columns)] (none when splatted)."""
             lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
             out = []
@@ -332,7 +332,7 @@ def make_integrator_class(mi, dr):
                 cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, pos[a:b],
                                     lam[a:b], evaluate=False)
                 if block is not None:
-                    camera.splat(mi, block, sensor.film(), pos[a:b], cols, 1.0 / lam[a:b],
+                    camera.splat(mi, block, sensor.film(), pos[a:b], cols, weight[a:b],
                                  extra=(lam[a:b],))
                     dr.eval(block.tensor())
                     continue
@@ -346,12 +346,11 @@ def make_integrator_class(mi, dr):
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
             return out
 
-        def _splat(self, block, film, pos, lam, parts):
-            """Splat the traced columns at ``pos`` with weight 1 / lam, and lam as the
-            density channel."""
+        def _splat(self, block, film, pos, weight, lam, parts):
+            """Splat the traced columns at ``pos`` with ``weight``, and ``lam`` (the local
+            spp) as the density channel."""
             for a, b, cols in parts:
-                camera.splat(mi, block, film, pos[a:b], cols, 1.0 / lam[a:b],
-                             extra=(lam[a:b],))
+                camera.splat(mi, block, film, pos[a:b], cols, weight[a:b], extra=(lam[a:b],))
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             return self.nested.sample(scene, sampler, ray, medium, active)

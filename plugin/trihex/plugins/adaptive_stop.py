@@ -99,7 +99,7 @@ def make_integrator_class(mi, dr):
             if not jit:
                 raise _error(f"variant '{mi.variant()}' is scalar; use a JIT variant")
             self.nested = nested_integrator(mi, props, _PROPS, _error)
-            self.pilot = prop_float(props, "pilot", 0.5, _error)
+            self.pilot = prop_float(props, "pilot", 0.25, _error)
             if not 0 < self.pilot < 1:
                 raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
             self.pass_spp = prop_int(props, "pass_spp", 8, _error, low=1, high=1 << 16)

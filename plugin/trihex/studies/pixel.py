@@ -218,7 +218,7 @@ def adaptive_fits(spec, sampler: str, spp: int) -> bool:
         return True
     if spec.filter == "box":
         return False
-    share = float(wrap[1].get("pilot", 0.5))
+    share = float(wrap[1].get("pilot", 0.25))
     if wrap[0] == "adaptive_stop":
         return max(2, round(share * spp)) < spp
     try:
