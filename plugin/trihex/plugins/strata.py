@@ -69,9 +69,25 @@ def sample_1d(rank: "mi.UInt32", n: "mi.UInt32", key: "mi.UInt32") -> "mi.Float"
     return dr.minimum((mi.Float(j) + jitter) / mi.Float(n), _BELOW_ONE)
 
 
+#: Sobol's second-dimension direction numbers v_b (v_0 = 2^31, v_{b+1} = v_b ^ (v_b >> 1)),
+#: for indices below 2^20 (a pixel's count is far smaller).
+_SOBOL2 = [1 << 31]
+for _ in range(19):
+    _SOBOL2.append(_SOBOL2[-1] ^ (_SOBOL2[-1] >> 1))
+
+
+def _to_unit(bits: "mi.UInt32") -> "mi.Float":
+    return dr.minimum(mi.Float(bits >> 8) * 2.0 ** -24, _BELOW_ONE)
+
+
 def sample_2d(rank: "mi.UInt32", n: "mi.UInt32", key: "mi.UInt32") -> "mi.Point2f":
-    """Point ``permute(rank, n, key)`` of the XOR-scrambled (0, 2)-sequence's first n."""
+    """Point ``permute(rank, n, key)`` of the XOR-scrambled (0, 2)-sequence's first n: the
+    van der Corput (bit-reversed) and Sobol' coordinates of the index, in Dr.Jit operations
+    (Mitsuba's ``radical_inverse_2`` / ``sobol_2`` through its ``mi`` alias keep the variant
+    they were first looked up in: a scalar test before an LLVM render broke them)."""
     j = permute(rank, n, key)
     s0, s1 = mi.sample_tea_32(key, mi.UInt32(0x2545F491))
-    return mi.Point2f(dr.minimum(mi.radical_inverse_2(j, s0), _BELOW_ONE),
-                      dr.minimum(mi.sobol_2(j, s1), _BELOW_ONE))
+    y = mi.UInt32(s1)
+    for b, v in enumerate(_SOBOL2):
+        y ^= dr.select((j & (1 << b)) != 0, mi.UInt32(v), mi.UInt32(0))
+    return mi.Point2f(_to_unit(dr.brev(j) ^ s0), _to_unit(y))
