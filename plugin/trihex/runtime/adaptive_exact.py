@@ -74,9 +74,16 @@ class ExactSampler:
         rho = self.n * a0 * img[w > 0] / self.density.mean
         w = w[w > 0]
         phis = np.arange(64) / 64
-        lr = np.log(rho)[None, :] / np.log(_LAM) - phis[:, None]
-        frac = lr - np.floor(lr - np.log(COLUMNS) / np.log(_LAM))   # band: (36/37, 36]
-        fullness = (w[None, :] * _LAM ** frac / COLUMNS).sum(axis=1)
+        # the band's fill at phi: rho 37^-phi moved into (36/37, 36] is 37^(c + frac(g - phi))
+        # with c = log_37 36 and g = log_37 rho - c (mod 1); summed over the sorted g as
+        # 37^(c - phi) (sum_{g >= phi} w 37^g + 37 sum_{g < phi} w 37^g), one pass
+        c = np.log(COLUMNS) / np.log(_LAM)
+        g = np.mod(np.log(rho) / np.log(_LAM) - c, 1.0)
+        order = np.argsort(g)
+        g = g[order]
+        cum = np.concatenate([[0.0], np.cumsum(w[order] * _LAM ** g)])
+        below = cum[np.searchsorted(g, phis, side="left")]
+        fullness = _LAM ** (c - phis) * ((cum[-1] - below) + _LAM * below) / COLUMNS
         return float(phis[np.argmax(fullness)])
 
     def _texel_grid(self, k: int = 256) -> np.ndarray:
