@@ -63,7 +63,7 @@ demo: setup
 
 bench: setup
 	mkdir -p results/bench
-	$(WITH_LLVM) $(BIN)/trihex bench --render --process --process-film 64 \
+	$(WITH_LLVM) $(BIN)/trihex bench --render --process --process-film 64 --process-adaptive 64 \
 	  --density scenes/envmaps/sunset.exr \
 	  --tables blue-type,step,ramp,blue --chart results/bench/throughput.png
 

@@ -157,9 +157,13 @@ def add_bench(sub) -> None:
     p.add_argument("--process-film", type=int_list, default=[], metavar="SPP,...",
                    help="also time film mode (trihex-film) against multijitter, both with a "
                    "gaussian filter, whole-process as --process, at these spp (e.g. 64)")
+    p.add_argument("--process-adaptive", type=int_list, default=[], metavar="SPP,...",
+                   help="also time the trihex_adaptive integrator against multijitter, both "
+                   "with a gaussian filter, whole-process as --process, at these budgets")
     p.add_argument("--process-scene", default="path_box", choices=("aa_checker", "direct_area",
-                   "env_diffuse", "path_box"), help="scene of --process/--process-film "
-                   "(default path_box)")
+                   "env_diffuse", "path_box", "sky_object", "caustic_glass"),
+                   help="scene of --process/--process-film/--process-adaptive (default "
+                   "path_box)")
     p.add_argument("--process-size", type=_size, default=(256, 256), metavar="WxH",
                    help="film size of --process/--process-film (default 256x256)")
     p.add_argument("--pairs", type=positive_int, default=5,
@@ -221,12 +225,16 @@ def run_bench(args) -> None:
                   f"{r['uniform'] / r['numpy']:>16.3f} {r.get('jit', np.nan):>11.2f} "
                   f"{r.get('jit_adaptive', np.nan):>16.2f}")
         print(f"wrote {chart}")
-    if args.process or args.process_film:
+    if args.process or args.process_film or args.process_adaptive:
         where = dict(scene=args.process_scene, res=args.process_size, pairs=args.pairs)
         rows = bench.render_process(spps=tuple(args.process_spp), **where) \
             if args.process else []
         if args.process_film:
             rows += bench.render_process(spps=tuple(args.process_film), rfilter="gaussian",
+                                         **where)
+        if args.process_adaptive:
+            rows += bench.render_process(spps=tuple(args.process_adaptive),
+                                         rfilter="gaussian", sampler="trihex-adaptive",
                                          **where)
         bench.print_process_rows(rows)
     if args.render:

@@ -198,6 +198,12 @@ if sampler == "trihex-film":
     sampler = "trihex"
     text = text.replace('<sampler type="$sampler">',
                         '<sampler type="$sampler"><string name="mode" value="film"/>')
+elif sampler == "trihex-adaptive":                  # the scene's integrator wrapped
+    import xml.etree.ElementTree as ET
+    from trihex.studies.scenefile import wrap_integrator
+    sampler, root = "trihex", ET.fromstring(text)
+    wrap_integrator(root, "trihex_adaptive", {})
+    text = ET.tostring(root, encoding="unicode")
 mi.file_resolver().prepend(os.path.dirname(scene_xml))
 scene = mi.load_string(text, sampler=sampler, spp=spp, filter=rfilter)
 img = mi.render(scene, spp=int(spp))
@@ -238,14 +244,15 @@ def _run_process(args: list[str], env: dict) -> tuple[float, float]:
 
 
 def render_process(scene: str = "path_box", res: int | tuple = 256, spps=(16, 64, 256),
-                   pairs: int = 5, baseline: str = "multijitter", rfilter: str = "box"
-                   ) -> list[dict]:
+                   pairs: int = 5, baseline: str = "multijitter", rfilter: str = "box",
+                   sampler: str | None = None) -> list[dict]:
     """trihex / baseline whole-process render (PROCESS_SCRIPT): median wall-time ratio and
     peak-memory ratio over ``pairs`` interleaved pairs, per spp, with the trihex cache fresh
     (an empty cache directory before every trihex run) and warm (filled by a first run).
     ``rfilter`` 'gaussian' times film mode (``PROCESS_SAMPLER``), both under that filter;
-    ``res``: N (N x N) or (width, height)."""
-    sampler = PROCESS_SAMPLER[rfilter]
+    ``res``: N (N x N) or (width, height); ``sampler`` 'trihex-adaptive' times the
+    ``trihex_adaptive`` integrator around the scene's (a non-box ``rfilter``)."""
+    sampler = sampler or PROCESS_SAMPLER[rfilter]
     width, height = (res, res) if isinstance(res, int) else res
     import os
     import shutil

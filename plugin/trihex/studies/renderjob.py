@@ -30,7 +30,7 @@ from trihex.errors import TrihexError
 from trihex.fileio import write_with
 from trihex.studies.render import BUILTIN_SAMPLERS, RenderError
 from trihex.studies.scenefile import (_absolute_paths, _film, _parse, _resolver, _set_int,
-                                      _wrap_integrator, choose_sensor, mitsuba_message)
+                                      wrap_integrator, choose_sensor, mitsuba_message)
 
 #: Samplers ``trihex render`` takes: trihex, the scene's own, or Mitsuba's.
 SAMPLERS = ("trihex", "keep") + BUILTIN_SAMPLERS
@@ -142,7 +142,7 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
         _set_int(film, "width", res[0])
         _set_int(film, "height", res[1])
     if adaptive:
-        _wrap_integrator(root, "trihex_adaptive", {})
+        wrap_integrator(root, "trihex_adaptive", {})
     _absolute_paths(root, path.parent)
     xml = ET.tostring(root, encoding="unicode")
     used = {k: v for k, v in params.items() if _uses(xml, k)}   # the replaced sampler's go

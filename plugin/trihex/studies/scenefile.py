@@ -236,14 +236,14 @@ def with_sampler(xml: str, sampler: str, spp: int, grid: tuple | None = None,
     sensor.insert(index, new)
     wrap = adaptive_wrapper(sampler)
     if wrap is not None:
-        _wrap_integrator(root, *wrap)
+        wrap_integrator(root, *wrap)
     return ET.tostring(root, encoding="unicode")
 
 
 _FLOAT_PROPS = ("pilot", "floor", "smoothing", "max_factor")
 
 
-def _wrap_integrator(root: ET.Element, kind: str, props: dict) -> None:
+def wrap_integrator(root: ET.Element, kind: str, props: dict) -> None:
     """Put the scene's integrator (Mitsuba's default ``path`` if it has none) inside an
     ``<integrator type=kind>`` with ``props`` (floats, integers or strings by name)."""
     old = next((c for c in root if c.tag == "integrator"), None)
