@@ -178,10 +178,6 @@ def check_film(mi, sensor, error):
     return film
 
 
-def _spans(n: int) -> list[tuple[int, int]]:
-    return [(a, min(n, a + CHUNK_LANES)) for a in range(0, n, CHUNK_LANES)]
-
-
 def make_integrator_class(mi, dr):
     """The integrator class for the active variant of ``mi``."""
     jit = dr.is_jit_v(mi.Float)

@@ -67,6 +67,9 @@ sampler"):
   film found from the sensor among the calling frames (or ``film_width``/``film_height``);
   in pixel mode the passes of a pixel visit one set, in film mode each pass draws its own
   film set. A layout the sampler cannot honour raises a PluginError, never a wrong image.
+* **Caller-placed film points** (``seed_points``, used by ``trihex_adaptive``): lane l is a
+  point in pixel q of rank r among the pixel's n_q; every ``next_*`` draws the pixel's
+  stratified set of n_q (``trihex.plugins.strata``).
 * **Cost.** All heavy work is in ``seed()``/``set_sample_count()``/``advance()``;
   ``next_*`` are hashes and gathers, seeds are opaque (no recompiles), ``clone()`` shares
   the immutable banks. Scalar variants render per pixel (the sample index is the advance
