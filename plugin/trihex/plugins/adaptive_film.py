@@ -231,16 +231,17 @@ def make_integrator_class(mi, dr):
             film.prepare(names)
             lut = sampler._table_call(load_lut, sampler.table)
             key = [int(sampler.base_seed), seed, 0xADA]
-            # 1. two independent pilot halves A, B: uniform film sets of S0 / 2 each
-            pilots = [self._pilot(scene, sensor, sampler, seed, key + [k], lut, w, h, h0, spp, k)
-                      for k in (0, 1)]
+            # 1. two independent pilot halves A, B: uniform film sets of S0 / 2 each, traced
+            #    in one wavefront
+            pos0, half, counts0, sums, parts = self._pilot(scene, sensor, sampler, seed, key,
+                                                           lut, w, h, h0, spp)
 
             def density(sums):                 # the adaptive intensity a pilot asks for
                 v = smooth(error_weight(*pilot_moments(sums), self.metric), self.smoothing)
                 return allocate(v, float(s0), float(s1), self.floor)
 
-            lam = density(pilots[0][2] + pilots[1][2])          # both halves: the pass
-            lam_ab = [density(p[2]) for p in pilots]            # each alone: MIS weights
+            lam = density(sums[0] + sums[1])                    # both halves: the pass
+            lam_ab = [density(t) for t in sums]                 # each alone: MIS weights
             # 2. the adaptive pass (intensity lam), splatted as it is traced with its MIS
             #    weight m_Y / lam, m_Y = 1 - m_A - m_B (module docs)
             intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam, w, h, s1, lut,
@@ -255,36 +256,45 @@ def make_integrator_class(mi, dr):
             self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, s0 + lam_y, 2,
                         block=block, weight=m_y / lam_y)
             # 3. each pilot half with weight m_A / (S0 / 2): its own values never enter it
-            for k, (pos0, _, _, parts) in enumerate(pilots):
-                self._splat(block, film, pos0, m_half(k, pos0) / h0,
-                            s0 + intensity(pos0), parts)
+            m0 = np.where(half == 0, m_half(0, pos0), m_half(1, pos0))
+            self._splat(block, film, pos0, m0 / h0, s0 + intensity(pos0), parts)
             film.put_block(block)
-            self.last = (sum(len(p[0]) for p in pilots), len(pos1))
+            self.last = (len(pos0), len(pos1))
             self.density = s0 + lam
-            self.counts = ((pilots[0][1] + pilots[1][1]).reshape(h, w),
+            self.counts = (counts0.reshape(h, w),
                            np.bincount(pix1, minlength=w * h).reshape(h, w))
             mi.Log(mi.LogLevel.Info, f"{PLUGIN}: pilot {self.last[0]} samples ({s0} spp), "
                                      f"adaptive {self.last[1]} samples ({s1} spp expected)")
             return film.develop() if develop else None
 
-        def _pilot(self, scene, sensor, sampler, seed, key, lut, w, h, spw, spp, k):
-            """One pilot half: a uniform film set of ``spw`` samples a pixel, traced;
-            (positions, counts per pixel, (H, W, 7) filtered sums for ``pilot_moments``,
-            traced parts)."""
+        def _pilot(self, scene, sensor, sampler, seed, key, lut, w, h, spw, spp):
+            """Both pilot halves (independent uniform film sets of ``spw`` samples a pixel,
+            A's lanes then B's, each sorted by pixel), traced in one wavefront: (positions,
+            half of every lane, counts per pixel, [A's, B's (H, W, 7) filtered sums for
+            ``pilot_moments``], traced parts)."""
             from trihex.plugins.film import film_set
             film = sensor.film()
-            fs = film_set(w, h, spw, key, lut)
-            pos = fs.lane_points(np.random.default_rng(key + [1]).random((fs.count, 2)))
-            pix = fs.pixels_of_points()
-            counts = fs.counts()
-            rank = (np.arange(fs.count) - np.repeat(fs.start[:-1].astype(np.int64), counts)
-                    ).astype(np.uint32)
-            cnt = np.repeat(counts, counts).astype(np.uint32)
-            del fs
-            stats = mi.ImageBlock(film.crop_size(), film.crop_offset(), 7, film.rfilter())
-            parts = self._trace(scene, sensor, sampler, seed, pos, pix, rank, cnt, spp, k,
-                                stats=stats)
-            return pos, counts, stats.tensor().numpy().astype(np.float64), parts
+            cols = {"pos": [], "pix": [], "rank": [], "cnt": [], "half": []}
+            counts = np.zeros(w * h, np.int64)
+            for k in (0, 1):
+                fs = film_set(w, h, spw, key + [k], lut)
+                n_k = fs.counts()
+                cols["pos"].append(fs.lane_points(
+                    np.random.default_rng(key + [k, 1]).random((fs.count, 2))))
+                cols["pix"].append(fs.pixels_of_points())
+                cols["rank"].append(np.arange(fs.count) - np.repeat(
+                    fs.start[:-1].astype(np.int64), n_k))
+                cols["cnt"].append(np.repeat(n_k, n_k))
+                cols["half"].append(np.full(fs.count, k, np.uint32))
+                counts += n_k
+                del fs
+            pos, pix, rank, cnt, half = (np.concatenate(v) for v in cols.values())
+            stats = mi.ImageBlock(film.crop_size(), film.crop_offset(), 14, film.rfilter())
+            parts = self._trace(scene, sensor, sampler, seed, pos, pix, rank.astype(np.uint32),
+                                cnt.astype(np.uint32), spp, half, stats=stats,
+                                group=half.astype(np.int64) * (w * h) + pix)
+            t = stats.tensor().numpy().astype(np.float64)
+            return pos, half, counts, [t[..., :7], t[..., 7:]], parts
 
         @staticmethod
         def _pixel_of(pts: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -314,7 +324,7 @@ def make_integrator_class(mi, dr):
             return intensity, xy[order], pixel[order], rank, count
 
         def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch,
-                   stats=None, block=None, weight=None):
+                   stats=None, block=None, weight=None, group=None):
             """``camera.trace`` of film points sorted by pixel, in wavefronts of whole pixels
             (a pixel's stratified set in one wavefront), in the same kernel: ``stats`` (7
             per-pixel JIT sums: RGB, their squares, the count) accumulated, or the samples
@@ -323,8 +333,10 @@ def make_integrator_class(mi, dr):
             evaluated columns)] (none when splatted)."""
             lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
             out = []
-            for a, b in chunks(pixel):
-                sampler.seed_points(seed, pixel[a:b], rank[a:b], count[a:b], epoch)
+            group = pixel if group is None else group
+            for a, b in chunks(group):
+                ep = epoch if np.isscalar(epoch) else epoch[a:b]
+                sampler.seed_points(seed, pixel[a:b], rank[a:b], count[a:b], ep)
                 cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, pos[a:b],
                                     lam[a:b], evaluate=False)
                 if block is not None:
@@ -333,9 +345,12 @@ def make_integrator_class(mi, dr):
                     dr.eval(block.tensor())
                     continue
                 if stats is not None:          # through the film's filter, in this kernel
+                    in_b = camera.jit_array(mi.Float, ep, np.float32)
+                    in_a = 1.0 - in_b
                     rgb = cols[:3]
+                    own = rgb + [c * c for c in rgb] + [mi.Float(1.0)]
                     stats.put(camera.film_point(mi, sensor.film(), pos[a:b]),
-                              rgb + [c * c for c in rgb] + [mi.Float(1.0)])
+                              [c * in_a for c in own] + [c * in_b for c in own])
                     dr.schedule(stats.tensor())
                 dr.eval(cols)
                 out.append((a, b, cols))

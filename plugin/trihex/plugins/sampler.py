@@ -351,14 +351,16 @@ def make_sampler_class(mi, dr):
             of that pixel's ``count[l]`` (UInt32 arrays). Every later ``next_1d`` /
             ``next_2d`` draws the pixel's stratified set of that count
             (``trihex.plugins.strata``), keyed by (seed, pixel, ``epoch``, dimension), so
-            passes with distinct epochs are independent. JIT variants only."""
-            mi.Sampler.seed(self, seed, dr.width(pixel))
+            passes with distinct epochs (an int, or one per lane) are independent. JIT variants
+            only."""
+            from trihex.plugins.camera import jit_array
+            self.seed(seed, 1)               # no film layout: the caller places the points
             self.key = mi.sample_tea_32(mi.UInt32(self.base_seed), mi.UInt32(seed))[0]
             dr.make_opaque(self.key)
             self.dim = self._opaque(0)
-            self.epoch = self._opaque(epoch)
+            self.epoch = self._opaque(epoch) if np.isscalar(epoch) else \
+                jit_array(mi.UInt32, epoch, np.uint32)
             self.film_active, self._fs, self._calls = False, None, 0
-            from trihex.plugins.camera import jit_array
             self.points = tuple(a if isinstance(a, mi.UInt32) else
                                 jit_array(mi.UInt32, a, np.uint32) for a in (pixel, rank, count))
 
