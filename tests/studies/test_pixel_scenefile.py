@@ -155,3 +155,34 @@ def test06_an_interrupted_study_keeps_its_finished_cells(tmp_path, monkeypatch):
     monkeypatch.setattr(cells, "render_cell", real)
     st = pixel.run_study(out, specs, **kw)
     assert st.cells["rendered"] == 3 and st.cells["done"] == 3 and len(st.rows) == 6
+
+
+def test07_adaptive_labels_wrap_the_integrator():
+    """'trihex-adaptive+...' is the trihex sampler under trihex_adaptive (the '+' properties
+    are the integrator's), 'adaptive-stop' multijitter under adaptive_stop; a scene without
+    an integrator gets Mitsuba's default path inside the wrapper."""
+    from trihex.studies import pixel
+    xml = ('<scene version="3.0.0"><integrator type="direct"/><sensor type="perspective">'
+           '<sampler type="independent"/><film type="hdrfilm"/></sensor></scene>')
+    root = ET.fromstring(scenefile.with_sampler(xml, "trihex-adaptive+metric=mse+floor=0.2", 32))
+    outer = root.find("integrator")
+    assert outer.get("type") == "trihex_adaptive"
+    assert {(c.tag, c.get("name"), c.get("value")) for c in outer if c.tag != "integrator"} == \
+        {("string", "metric", "mse"), ("float", "floor", "0.2")}
+    assert outer.find("integrator").get("type") == "direct"
+    assert root.find("sensor/sampler").get("type") == "trihex"
+    bare = xml.replace('<integrator type="direct"/>', "")
+    root = ET.fromstring(scenefile.with_sampler(bare, "adaptive-stop+pass_spp=4", 32))
+    outer = root.find("integrator")
+    assert outer.get("type") == "adaptive_stop" and outer.find("integrator").get("type") == "path"
+    assert outer.find("integer").get("value") == "4"
+    assert root.find("sensor/sampler").get("type") == "multijitter"
+
+    class Spec:
+        filter = "gaussian"
+    assert pixel.adaptive_fits(Spec, "trihex-adaptive", 16)
+    assert not pixel.adaptive_fits(Spec, "trihex-adaptive", 8)       # a pilot of 2 spp
+    assert pixel.adaptive_fits(Spec, "trihex-adaptive+pilot=0.5", 8)
+    Spec.filter = "box"
+    assert not pixel.adaptive_fits(Spec, "adaptive-stop", 64)
+    assert pixel.adaptive_fits(Spec, "multijitter", 64)
