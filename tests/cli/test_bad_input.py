@@ -63,7 +63,7 @@ CASES = [
     (["render", "{d}/ok.xml", "--adaptive", "--sampler", "multijitter"],
      "it needs --sampler trihex (got 'multijitter')"),
     (["render", "{d}/ok.xml", "--adaptive", "-D", "filter=gaussian", "--spp", "4", "-o",
-      "{o}/x.exr"], "trihex_adaptive: a budget of 4 spp leaves a pilot of 0 spp"),
+      "{o}/x.exr"], "trihex_adaptive: a budget of 4 spp leaves a pilot of 4 spp and 0"),
     (["render", "{d}/ok.xml", "--adaptive", "--passes", "2"], "drop --passes"),
     (["render", "{d}/ok.xml", "--res", "64"], "--res expects WxH"),
     (["render", "{d}/ok.xml", "--mode", "bogus"], "unknown --mode 'bogus'"),

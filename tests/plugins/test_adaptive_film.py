@@ -84,8 +84,10 @@ def test04_lanes_and_chunks_keep_pixels_whole():
 
 def test05_pilot_split_refuses_small_budgets():
     assert af.pilot_split(16, 0.25) == (4, 12)
-    with pytest.raises(PluginError, match=r"trihex_adaptive: a budget of 4 spp .* use >= 16 spp"):
-        af.pilot_split(4, 0.25)
+    assert af.pilot_split(8, 0.25) == (4, 4)                  # the least pilot: 2 x 2 spp
+    assert af.pilot_split(64, 0.5) == (32, 32)
+    with pytest.raises(PluginError, match=r"trihex_adaptive: a budget of 5 spp .* use >= 6 spp"):
+        af.pilot_split(5, 0.25)
 
 
 # -- renders -------------------------------------------------------------------------------

@@ -181,8 +181,9 @@ def test07_adaptive_labels_wrap_the_integrator():
     class Spec:
         filter = "gaussian"
     assert pixel.adaptive_fits(Spec, "trihex-adaptive", 16)
-    assert not pixel.adaptive_fits(Spec, "trihex-adaptive", 8)       # a pilot of 2 spp
-    assert pixel.adaptive_fits(Spec, "trihex-adaptive+pilot=0.5", 8)
+    assert pixel.adaptive_fits(Spec, "trihex-adaptive", 8)           # the least pilot: 4
+    assert not pixel.adaptive_fits(Spec, "trihex-adaptive", 4)       # nothing left
+    assert not pixel.adaptive_fits(Spec, "trihex-adaptive+pilot=0.95", 16)
     Spec.filter = "box"
     assert not pixel.adaptive_fits(Spec, "adaptive-stop", 64)
     assert pixel.adaptive_fits(Spec, "multijitter", 64)

@@ -8,7 +8,8 @@
      or any other C++ camera-ray integrator. (Required)
  * - pilot
    - |float|
-   - Share of the budget spent on the pilot (two uniform halves), in (0, 1). (Default: 0.25)
+   - Share of the budget spent on the pilot (two uniform halves; at least 4 spp), in
+     (0, 1). (Default: 0.25)
  * - metric
    - |string|
    - The error the allocation minimises: ``relmse`` ((x - ref)^2 / (ref^2 + 0.01)) or
@@ -75,16 +76,15 @@ def _error(message: str) -> PluginError:
 
 
 def pilot_split(spp: int, share: float) -> tuple[int, int]:
-    """(pilot spp S0, adaptive spp S - S0) of a budget, S0 even (two halves); a budget too
-    small for two pilot halves of ``MIN_PILOT`` and two adaptive halves of >= 1 spp is a
-    one-line error."""
-    s0 = 2 * int(round(share * spp / 2))
-    if s0 < 2 * MIN_PILOT or spp - s0 < 2:
-        least = int(max(np.ceil(2 * MIN_PILOT / share), np.ceil(2 / (1 - share))))
+    """(pilot spp S0, adaptive spp S - S0) of a budget: S0 the even count nearest to
+    share S, at least two halves of ``MIN_PILOT``; a budget that leaves the adaptive pass
+    under 2 spp is a one-line error."""
+    s0 = max(2 * MIN_PILOT, 2 * int(round(share * spp / 2)))
+    if spp - s0 < 2:
         raise _error(f"a budget of {spp} spp leaves a pilot of {s0} spp and {spp - s0} for "
                      f"the adaptive pass; the pilot's two halves need >= {MIN_PILOT} spp "
-                     f"each and the adaptive pass >= 2: use >= {least} spp or another "
-                     "'pilot' share")
+                     f"each and the adaptive pass >= 2: use >= {2 * MIN_PILOT + 2} spp"
+                     + (" or a smaller 'pilot' share" if s0 > 2 * MIN_PILOT else ""))
     return s0, spp - s0
 
 
