@@ -63,6 +63,8 @@ PLUGIN = "trihex_adaptive"
 _PROPS = ("pilot", "metric", "floor", "smoothing")
 #: Lanes traced at once (whole pixels each: a pixel's stratified set stays in one wavefront).
 CHUNK_LANES = 1 << 22
+#: The default share of the budget spent on the pilot (both integrators).
+PILOT = 0.25
 #: The least pilot: a variance needs two samples a pixel.
 MIN_PILOT = 2
 #: The most samples of one render: every sample is held on the host until the film is
@@ -165,6 +167,14 @@ def nested_integrator(mi, props, valid: tuple[str, ...], error):
     return nested
 
 
+def read_pilot(props, error) -> float:
+    """The ``pilot`` property (default ``PILOT``), a share in (0, 1)."""
+    share = prop_float(props, "pilot", PILOT, error)
+    if not 0 < share < 1:
+        raise error(f"property 'pilot' must be in (0, 1) (got {share})")
+    return share
+
+
 def check_film(mi, sensor, error):
     """The sensor's film, if its filter and type allow film points placed off the lane's
     pixel (a one-line ``error`` otherwise)."""
@@ -191,9 +201,7 @@ def make_integrator_class(mi, dr):
                 raise _error(f"variant '{mi.variant()}' is scalar; the adaptive film set "
                              "needs a JIT variant (llvm_* or cuda_*)")
             self.nested = nested_integrator(mi, props, _PROPS, _error)
-            self.pilot = prop_float(props, "pilot", 0.25, _error)
-            if not 0 < self.pilot < 1:
-                raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
+            self.pilot = read_pilot(props, _error)
             self.metric = prop_str(props, "metric", "relmse", _error, METRICS)
             self.floor = prop_float(props, "floor", 0.3, _error)
             if not 0 < self.floor <= 1:

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 from trihex.plugins import camera
-from trihex.plugins.adaptive_film import check_film, nested_integrator
+from trihex.plugins.adaptive_film import check_film, nested_integrator, read_pilot
 from trihex.plugins.registry import PluginError, prop_float, prop_int
 
 PLUGIN = "adaptive_stop"
@@ -53,6 +53,16 @@ MAX_LANES = 1 << 22
 
 def _error(message: str) -> PluginError:
     return PluginError(f"{PLUGIN}: {message}")
+
+
+def first_spp(spp: int, share: float) -> int:
+    """The samples every pixel gets before any stops (at least 2: an even half); a budget
+    that leaves nothing after them is a one-line error."""
+    s0 = max(2, int(round(share * spp)))
+    if s0 >= spp:
+        raise _error(f"a budget of {spp} spp leaves nothing after the {s0} spp every pixel "
+                     "gets first; raise spp or lower 'pilot'")
+    return s0
 
 
 def pixel_error(mean: np.ndarray, even: np.ndarray) -> np.ndarray:
@@ -99,9 +109,7 @@ def make_integrator_class(mi, dr):
             if not jit:
                 raise _error(f"variant '{mi.variant()}' is scalar; use a JIT variant")
             self.nested = nested_integrator(mi, props, _PROPS, _error)
-            self.pilot = prop_float(props, "pilot", 0.25, _error)
-            if not 0 < self.pilot < 1:
-                raise _error(f"property 'pilot' must be in (0, 1) (got {self.pilot})")
+            self.pilot = read_pilot(props, _error)
             self.pass_spp = prop_int(props, "pass_spp", 8, _error, low=1, high=1 << 16)
             self.max_factor = prop_float(props, "max_factor", 16.0, _error, low=1.0)
             self.counts = None          # (H, W) samples per pixel of the last render
@@ -116,10 +124,7 @@ def make_integrator_class(mi, dr):
             film = check_film(mi, sensor, _error)
             spp = int(spp) if spp else int(sensor.sampler().sample_count())
             seed = int(seed) if not hasattr(seed, "numpy") else int(seed.numpy().ravel()[0])
-            s0 = max(2, int(round(self.pilot * spp)))
-            if s0 >= spp:
-                raise _error(f"a budget of {spp} spp leaves nothing after the {s0} spp every "
-                             "pixel gets first; raise spp or lower 'pilot'")
+            s0 = first_spp(spp, self.pilot)
             w, h = (int(v) for v in film.crop_size())
             npx = w * h
             film.prepare(self.aov_names())

@@ -354,13 +354,11 @@ def make_sampler_class(mi, dr):
             passes with distinct epochs (an int, or one per lane) are independent. JIT variants
             only."""
             from trihex.plugins.camera import jit_array
-            self.seed(seed, 1)               # no film layout: the caller places the points
-            self.key = mi.sample_tea_32(mi.UInt32(self.base_seed), mi.UInt32(seed))[0]
-            dr.make_opaque(self.key)
-            self.dim = self._opaque(0)
-            self.epoch = self._opaque(epoch) if np.isscalar(epoch) else \
-                jit_array(mi.UInt32, epoch, np.uint32)
-            self.film_active, self._fs, self._calls = False, None, 0
+            self.seed(seed, 1)       # the key, dimension 0, no film set: the caller places
+            if not np.isscalar(epoch):                     # the points
+                self.epoch = jit_array(mi.UInt32, epoch, np.uint32)
+            elif epoch:
+                self.epoch = self._opaque(epoch)
             self.points = tuple(a if isinstance(a, mi.UInt32) else
                                 jit_array(mi.UInt32, a, np.uint32) for a in (pixel, rank, count))
 

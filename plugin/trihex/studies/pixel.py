@@ -211,18 +211,17 @@ def adaptive_fits(spec, sampler: str, spp: int) -> bool:
     """An adaptive label (``rd.adaptive_wrapper``) renders only under a filter other than
     the box, at a budget its pilot can use (``adaptive_film.pilot_split``; ``adaptive_stop``:
     something left after the pilot)."""
-    from trihex.plugins.adaptive_film import pilot_split
+    from trihex.plugins.adaptive_film import PILOT, pilot_split
+    from trihex.plugins.adaptive_stop import first_spp
     from trihex.plugins.registry import PluginError
     wrap = rd.adaptive_wrapper(sampler)
     if wrap is None:
         return True
     if spec.filter == "box":
         return False
-    share = float(wrap[1].get("pilot", 0.25))
-    if wrap[0] == "adaptive_stop":
-        return max(2, round(share * spp)) < spp
+    share = float(wrap[1].get("pilot", PILOT))
     try:
-        pilot_split(spp, share)
+        (first_spp if wrap[0] == "adaptive_stop" else pilot_split)(spp, share)
     except PluginError:
         return False
     return True
