@@ -107,3 +107,33 @@ def test05_adaptive_kernels_need_an_image():
     with pytest.raises(ValueError, match="image density"):
         AdaptiveKernels("llvm", load_lut("blue"), as_density(lambda xy: xy[:, 0]),
                         np.zeros(37, complex))
+
+
+@llvm_only
+def test06_exact_candidates_on_jit():
+    """Exact-intensity adaptive sets whose candidates are built on the JIT side: a constant
+    density keeps every candidate, so the host's points (every point within 1e-9); on a
+    map with holes the same process: the mean count is n, the binned counts follow the
+    exact intensity, no point falls where the density is zero."""
+    from trihex.runtime.adaptive_exact import ExactSampler
+    from trihex.runtime.density import from_image
+    lut = load_lut("blue")
+    for img in (np.ones((8, 8)), np.ones((3, 50))):
+        a = ExactSampler(20_000, from_image(img), lut).sample_sets(1, seed=3, by_score=False)[0]
+        b = ExactSampler(20_000, from_image(img), lut, backend="llvm").sample_sets(
+            1, seed=3, by_score=False)[0]
+        assert _matched(a, b, tol=1e-9) == 1.0
+    rng = np.random.default_rng(4)
+    holes = np.where(rng.random((12, 16)) < 0.3, 0.0, 1.0 + 4 * rng.random((12, 16)))
+    plan = ExactSampler(3000.0, from_image(holes), lut, backend="llvm")
+    xy, own = plan.sample_sets(60, seed=9, by_score=False)
+    counts = np.bincount(own, minlength=60)
+    assert abs(counts.mean() - 3000) < 4 * np.sqrt(3000 / 60)
+    px = np.minimum((xy * [16, 12]).astype(int), [15, 11])
+    hist = np.zeros((12, 16))
+    np.add.at(hist, (px[:, 1], px[:, 0]), 1)
+    want = 60 * 3000 * holes / holes.sum()
+    assert hist[holes == 0].sum() == 0
+    lit = holes > 0
+    z = (hist[lit] - want[lit]) / np.sqrt(want[lit])
+    assert np.abs(z).max() < 5 and abs(z.mean()) < 0.5

@@ -241,8 +241,8 @@ def make_integrator_class(mi, dr):
             key = [int(sampler.base_seed), seed, 0xADA]
             # 1. two independent pilot halves A, B: uniform film sets of S0 / 2 each, traced
             #    in one wavefront
-            pos0, half, counts0, sums, parts = self._pilot(scene, sensor, sampler, seed, key,
-                                                           lut, w, h, h0, spp)
+            pos0, pix0, half, counts0, sums, parts = self._pilot(scene, sensor, sampler, seed,
+                                                                 key, lut, w, h, h0, spp)
 
             def density(sums):                 # the adaptive intensity a pilot asks for
                 v = smooth(error_weight(*pilot_moments(sums), self.metric), self.smoothing)
@@ -252,20 +252,18 @@ def make_integrator_class(mi, dr):
             lam_ab = [density(t) for t in sums]                 # each alone: MIS weights
             # 2. the adaptive pass (intensity lam), splatted as it is traced with its MIS
             #    weight m_Y / lam, m_Y = 1 - m_A - m_B (module docs)
-            intensity, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam, w, h, s1, lut,
-                                                                       key + [2])
-
-            def m_half(k, pts):                # m_A: S0/2 / (S0 + lam_B), B alike
-                return h0 / (s0 + lam_ab[1 - k].ravel()[self._pixel_of(pts, w, h)])
-
-            lam_y = intensity(pos1)
-            m_y = 1.0 - m_half(0, pos1) - m_half(1, pos1)
+            lam_px, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam, w, h, s1, lut,
+                                                                    key + [2])
+            # per pixel (every intensity is constant over a pixel): m_A = S0/2 / (S0 + lam_B)
+            m_a = h0 / (s0 + lam_ab[1].ravel())
+            m_b = h0 / (s0 + lam_ab[0].ravel())
+            local = s0 + lam_px                  # expected samples per pixel area, all passes
             block = film.create_block()
-            self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, s0 + lam_y, 2,
-                        block=block, weight=m_y / lam_y)
+            self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, local.take(pix1),
+                        2, block=block, weight=((1.0 - m_a - m_b) / lam_px).take(pix1))
             # 3. each pilot half with weight m_A / (S0 / 2): its own values never enter it
-            m0 = np.where(half == 0, m_half(0, pos0), m_half(1, pos0))
-            self._splat(block, film, pos0, m0 / h0, s0 + intensity(pos0), parts)
+            m0 = np.where(half == 0, m_a.take(pix0), m_b.take(pix0))
+            self._splat(block, film, pos0, m0 / h0, local.take(pix0), parts)
             film.put_block(block)
             self.last = (len(pos0), len(pos1))
             self.density = s0 + lam
@@ -278,8 +276,8 @@ def make_integrator_class(mi, dr):
         def _pilot(self, scene, sensor, sampler, seed, key, lut, w, h, spw, spp):
             """Both pilot halves (independent uniform film sets of ``spw`` samples a pixel,
             A's lanes then B's, each sorted by pixel), traced in one wavefront: (positions,
-            half of every lane, counts per pixel, [A's, B's (H, W, 7) filtered sums for
-            ``pilot_moments``], traced parts)."""
+            pixels, half of every lane, counts per pixel, [A's, B's (H, W, 7) filtered sums
+            for ``pilot_moments``], traced parts)."""
             from trihex.plugins.film import film_set
             film = sensor.film()
             cols = {"pos": [], "pix": [], "rank": [], "cnt": [], "half": []}
@@ -297,79 +295,79 @@ def make_integrator_class(mi, dr):
                 counts += n_k
                 del fs
             pos, pix, rank, cnt, half = (np.concatenate(v) for v in cols.values())
-            stats = mi.ImageBlock(film.crop_size(), film.crop_offset(), 14, film.rfilter())
+            # one 7-channel block: half A in rows 0 .. H - 1, B below it past a gap that
+            # the filter's footprint cannot cross (half the splats of a 14-channel block)
+            gap = 2 * int(np.ceil(film.rfilter().radius())) + 1
+            stats = mi.ImageBlock([w, 2 * h + gap], [0, 0], 7, film.rfilter())
             parts = self._trace(scene, sensor, sampler, seed, pos, pix, rank.astype(np.uint32),
-                                cnt.astype(np.uint32), spp, half, stats=stats,
+                                cnt.astype(np.uint32), spp, half, stats=(stats, h + gap),
                                 group=half.astype(np.int64) * (w * h) + pix)
             t = stats.tensor().numpy().astype(np.float64)
-            return pos, half, counts, [t[..., :7], t[..., 7:]], parts
-
-        @staticmethod
-        def _pixel_of(pts: np.ndarray, w: int, h: int) -> np.ndarray:
-            px = np.clip(pts[:, 0].astype(np.int64), 0, w - 1)
-            return np.clip(pts[:, 1].astype(np.int64), 0, h - 1) * w + px
+            t = [t[:h], t[h + gap:]]
+            return pos, pix, half, counts, t, parts
 
         def _adaptive_points(self, lam1, w, h, s1, lut, key):
-            """The adaptive pass's intensity (a function of (N, 2) pixel-unit points, in
-            samples per pixel area) and its points (pixel units), pixel, rank and count,
-            sorted by pixel."""
+            """The adaptive pass's intensity per pixel ((H W,), samples per pixel area: the
+            density is constant over a pixel) and its points (pixel units), pixel, rank and
+            count, sorted by pixel."""
             from trihex.runtime.adaptive_exact import ExactSampler
             from trihex.runtime.density import from_image
             side = max(w, h)
             img = np.zeros((side, side))
             img[:h, :w] = lam1
-            plan = ExactSampler(float(s1) * w * h, from_image(img, "density"), lut)
+            backend = "cuda" if mi.variant().startswith("cuda") else "llvm"
+            plan = ExactSampler(float(s1) * w * h, from_image(img, "density"), lut,
+                                backend=backend)
             xy = plan.sample_sets(1, seed=np.random.default_rng(key), by_score=False)[0]
             xy *= side
-            px = np.minimum(xy[:, 0].astype(np.int64), w - 1)
-            py = np.minimum(xy[:, 1].astype(np.int64), h - 1)
-            pixel = py * w + px
+            pixel = np.minimum(xy[:, 1].astype(np.int64), h - 1) * w
+            pixel += np.minimum(xy[:, 0].astype(np.int64), w - 1)
             order, rank, count = lanes_of(pixel, w * h)
-
-            def intensity(pts: np.ndarray) -> np.ndarray:   # exact, capped as the plan's
-                return plan.intensity(pts / side) / (side * side)
-
-            return intensity, xy[order], pixel[order], rank, count
+            # exact, capped as the plan's, read at the pixel centres
+            g = np.stack(np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5), -1).reshape(-1, 2)
+            lam_px = plan.intensity(g / side) / (side * side)
+            return lam_px, xy.take(order, axis=0), pixel.take(order), rank, count
 
         def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch,
                    stats=None, block=None, weight=None, group=None):
             """``camera.trace`` of film points sorted by pixel, in wavefronts of whole pixels
-            (a pixel's stratified set in one wavefront), in the same kernel: ``stats`` (7
-            per-pixel JIT sums: RGB, their squares, the count) accumulated, or the samples
+            (a pixel's stratified set in one wavefront), in the same kernel: ``stats`` (an
+            image block and the row shift of half B's lanes) accumulating RGB, their squares
+            and the count through the film's filter, or the samples
             splatted into ``block`` with ``weight`` and ``lam`` (the local spp) as the density
-            channel. Returns [(first lane, last lane + 1,
-            evaluated columns)] (none when splatted)."""
+            channel. Returns [(first lane, last lane + 1, the lanes' film points, evaluated
+            columns)] (none when splatted)."""
             lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
             out = []
             group = pixel if group is None else group
             for a, b in chunks(group):
                 ep = epoch if np.isscalar(epoch) else epoch[a:b]
                 sampler.seed_points(seed, pixel[a:b], rank[a:b], count[a:b], ep)
-                cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, pos[a:b],
-                                    lam[a:b], evaluate=False)
+                p = camera.points(mi, pos[a:b])
+                cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, p, lam[a:b],
+                                    evaluate=False)
                 if block is not None:
-                    camera.splat(mi, block, sensor.film(), pos[a:b], cols, weight[a:b],
+                    camera.splat(mi, block, sensor.film(), p, cols, weight[a:b],
                                  extra=(lam[a:b],))
                     dr.eval(block.tensor())
                     continue
                 if stats is not None:          # through the film's filter, in this kernel
+                    block, shift = stats
                     in_b = camera.jit_array(mi.Float, ep, np.float32)
-                    in_a = 1.0 - in_b
                     rgb = cols[:3]
-                    own = rgb + [c * c for c in rgb] + [mi.Float(1.0)]
-                    stats.put(camera.film_point(mi, sensor.film(), pos[a:b]),
-                              [c * in_a for c in own] + [c * in_b for c in own])
-                    dr.schedule(stats.tensor())
-                dr.eval(cols)
-                out.append((a, b, cols))
+                    block.put(p + mi.Vector2f(0.0, in_b * shift),
+                              rgb + [c * c for c in rgb] + [mi.Float(1.0)])
+                    dr.schedule(block.tensor())
+                dr.eval(cols, p)
+                out.append((a, b, p, cols))
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
             return out
 
         def _splat(self, block, film, pos, weight, lam, parts):
             """Splat the traced columns at ``pos`` with ``weight``, and ``lam`` (the local
             spp) as the density channel."""
-            for a, b, cols in parts:
-                camera.splat(mi, block, film, pos[a:b], cols, weight[a:b], extra=(lam[a:b],))
+            for a, b, p, cols in parts:
+                camera.splat(mi, block, film, p, cols, weight[a:b], extra=(lam[a:b],))
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             return self.nested.sample(scene, sampler, ray, medium, active)

@@ -201,10 +201,11 @@ def make_integrator_class(mi, dr):
             u = sampler.next_2d()
             pos = np.stack([owner % w + u.x.numpy(), owner // w + u.y.numpy()], 1)
             spp_here = (n[pixels] + k).repeat(k)
-            cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, pos, spp_here)
-            box = film.rfilter().is_box_filter()
-            splat_pos = np.floor(pos) + 0.5 if box else pos
-            camera.splat(mi, block, film, splat_pos, cols, 1.0)
+            p = camera.points(mi, pos)
+            cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, p, spp_here)
+            if film.rfilter().is_box_filter():
+                p = camera.points(mi, np.floor(pos) + 0.5)
+            camera.splat(mi, block, film, p, cols, 1.0)
             val = np.stack([c.numpy() for c in cols[:3]], 1)
             rank = np.tile(np.arange(k), len(pixels)) + np.repeat(n[pixels], k)
             even = rank % 2 == 0

@@ -33,14 +33,17 @@ def error_weight(mean: np.ndarray, var: np.ndarray, metric: str) -> np.ndarray:
 
 
 def _blur_axis(img: np.ndarray, kernel: np.ndarray, axis: int) -> np.ndarray:
+    """``img`` convolved with the odd-length ``kernel`` along ``axis``, zero outside."""
     r = len(kernel) // 2
     pad = [(0, 0)] * img.ndim
     pad[axis] = (r, r)
     p = np.pad(img, pad)
     n = img.shape[axis]
     out = np.zeros_like(img)
+    window = [slice(None)] * img.ndim
     for i, k in enumerate(kernel):
-        out += k * np.take(p, np.arange(i, i + n), axis=axis)
+        window[axis] = slice(i, i + n)
+        out += k * p[tuple(window)]
     return out
 
 

@@ -36,17 +36,22 @@ def jit_array(cls, a: np.ndarray, dtype):
     return cls(aligned(a, dtype))
 
 
-def trace(mi, dr, scene, sensor, sampler, nested, pos: np.ndarray,
-          spp_here: np.ndarray | float, evaluate: bool = True) -> list:
+def points(mi, pos: np.ndarray):
+    """A JIT ``Point2f`` of (N, 2) host film points (pixel units of the crop window), for
+    ``trace`` and ``splat`` (one copy to the JIT side for both)."""
+    return mi.Point2f(jit_array(mi.Float, pos[:, 0], np.float32),
+                      jit_array(mi.Float, pos[:, 1], np.float32))
+
+
+def trace(mi, dr, scene, sensor, sampler, nested, p, spp_here: np.ndarray | float,
+          evaluate: bool = True) -> list:
     """The columns (evaluated unless ``evaluate`` is False: the caller adds its own work to
     the kernel) (JIT Floats of N lanes) RGB, alpha (valid), the nested
-    integrator's AOVs, of one camera ray per film point ``pos`` ((N, 2), pixel units of the
-    crop window), the sampler seeded for these N lanes; ``spp_here`` the local samples per
-    pixel (scales the ray differentials, as Mitsuba's 1 / sqrt(spp))."""
-    n = len(pos)
+    integrator's AOVs, of one camera ray per film point ``p`` (``points``: N lanes, pixel
+    units of the crop window), the sampler seeded for these N lanes; ``spp_here`` the local
+    samples per pixel (scales the ray differentials, as Mitsuba's 1 / sqrt(spp))."""
+    n = dr.width(p)
     size = mi.ScalarVector2f(sensor.film().crop_size())
-    p = mi.Point2f(jit_array(mi.Float, pos[:, 0], np.float32),
-                   jit_array(mi.Float, pos[:, 1], np.float32))
     aperture = sampler.next_2d() if sensor.needs_aperture_sample() else mi.Point2f(0.5)
     time = mi.Float(sensor.shutter_open())
     if sensor.shutter_open_time() > 0:
@@ -69,20 +74,15 @@ def trace(mi, dr, scene, sensor, sampler, nested, pos: np.ndarray,
     return cols
 
 
-def film_point(mi, film, pos: np.ndarray):
-    """Film-space Point2f (the crop offset added) of crop pixel positions (N, 2)."""
-    off = film.crop_offset()
-    return mi.Point2f(jit_array(mi.Float, pos[:, 0] + off[0], np.float32),
-                      jit_array(mi.Float, pos[:, 1] + off[1], np.float32))
-
-
-def splat(mi, block, film, pos: np.ndarray, cols: list, weight: np.ndarray | float,
+def splat(mi, block, film, p, cols: list, weight: np.ndarray | float,
           extra: tuple = ()) -> None:
-    """Splat the columns ``cols`` (from ``trace``) and the ``extra`` host columns at ``pos``,
-    every channel times ``weight`` (the weight channel holds ``weight`` itself)."""
-    n = len(pos)
+    """Splat the columns ``cols`` (from ``trace``) and the ``extra`` host columns at the
+    crop-window points ``p`` (``points``), every channel times ``weight`` (the weight channel
+    holds ``weight`` itself)."""
+    import drjit as dr
+    n = dr.width(p)
     w = jit_array(mi.Float, np.broadcast_to(np.asarray(weight, np.float32), (n,)), np.float32)
     alpha = mi.has_flag(film.flags(), mi.FilmFlags.Alpha)
     out = cols[:3] + (cols[3:4] if alpha else []) + [mi.Float(1.0)] + cols[4:] + \
         [jit_array(mi.Float, e, np.float32) for e in extra]
-    block.put(film_point(mi, film, pos), [c * w for c in out])
+    block.put(p + mi.ScalarVector2f(film.crop_offset()), [c * w for c in out])

@@ -48,6 +48,7 @@ class ExactSampler:
     density: Density
     lut: Lut
     max_level: int = MAX_LEVEL
+    backend: str | None = None      # 'llvm' / 'cuda': the candidates on that Dr.Jit backend
 
     def __post_init__(self):
         if not self.density.exact_bound:
@@ -85,6 +86,15 @@ class ExactSampler:
         below = cum[np.searchsorted(g, phis, side="left")]
         fullness = _LAM ** (c - phis) * ((cum[-1] - below) + _LAM * below) / COLUMNS
         return float(phis[np.argmax(fullness)])
+
+    def _kernels(self):
+        """The Dr.Jit candidate kernels of this plan (``trihex.runtime.jit.ExactKernels``)."""
+        cache = self.__dict__.setdefault("_cache", {})
+        if "kernels" not in cache:
+            from trihex.runtime.jit import ExactKernels
+            cache["kernels"] = ExactKernels(self.backend, self.lut, self.density,
+                                            self.lut.tiling.irregular.child_position.reshape(-1))
+        return cache["kernels"]
 
     def _texel_grid(self, k: int = 256) -> np.ndarray:
         g = (np.arange(k) + 0.5) / k
@@ -167,27 +177,39 @@ class ExactSampler:
             cmax = (scale * area) * density.box_max(_unit_xy(pu), reach + half)
             # the root levels only subdivide: their keys would lack the uniform slot digits
             emit = np.nonzero(cmax > low)[0] if level >= EXTRA_LEVELS else np.zeros(0, np.int64)
-            for c in range(0, len(emit), CHUNK):
-                f = emit[c:c + CHUNK]
-                need = np.minimum(np.ceil(cmax[f] * t_max), COLUMNS).astype(np.int64)
-                ti = np.repeat(np.arange(len(f)), need)
-                si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
-                kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
-                      + rules.child_position[types[f][ti], si]
-                      + lut.lookup(states[f[ti]], si, full))
-                u = to_unit(kz, owner[f][ti], level + 1)
-                inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
-                ti, si, u = ti[inside], si[inside], u[inside]
-                xy = _unit_xy(u)
-                rho = (scale * area) * density.evaluate(xy)
-                key = si + (slot[f][ti] + (pslot[f][ti] + rng.random(len(ti))) / _LAM) / _LAM
-                band = (rho > low) & (rho <= COLUMNS) if not last else rho > low
-                score = np.full(len(key), np.inf)
-                score[band] = key[band] / np.minimum(rho[band], COLUMNS)
-                keep = score < t_max
-                xys.append(xy[keep])
-                scores.append(score[keep])
-                owners.append(owner[f][ti][keep])
+            if self.backend is not None and len(emit):
+                xy, score, t = self._kernels().level(
+                    hx.ALPHA_C * hx.to_complex(anchors[emit]), types[emit],
+                    lut.key_of_state[states[emit]],
+                    pscale[owner[emit]] * hx.ALPHA_C ** (EXTRA_LEVELS - level - 1),
+                    pshift[owner[emit]], slot[emit], pslot[emit],
+                    np.minimum(np.ceil(cmax[emit] * t_max), COLUMNS), float(scale * area),
+                    low, last, t_max, int(rng.integers(1 << 63)))
+                xys.append(xy)
+                scores.append(score)
+                owners.append(owner[emit][t])
+            else:
+                for c in range(0, len(emit), CHUNK):
+                    f = emit[c:c + CHUNK]
+                    need = np.minimum(np.ceil(cmax[f] * t_max), COLUMNS).astype(np.int64)
+                    ti = np.repeat(np.arange(len(f)), need)
+                    si = np.arange(len(ti)) - np.repeat(np.cumsum(need) - need, need)
+                    kz = ((hx.ALPHA_C * hx.to_complex(anchors[f]))[ti]
+                          + rules.child_position[types[f][ti], si]
+                          + lut.lookup(states[f[ti]], si, full))
+                    u = to_unit(kz, owner[f][ti], level + 1)
+                    inside = (u.real >= 0) & (u.real < 1) & (u.imag >= 0) & (u.imag < 1)
+                    ti, si, u = ti[inside], si[inside], u[inside]
+                    xy = _unit_xy(u)
+                    rho = (scale * area) * density.evaluate(xy)
+                    key = si + (slot[f][ti] + (pslot[f][ti] + rng.random(len(ti))) / _LAM) / _LAM
+                    band = (rho > low) & (rho <= COLUMNS) if not last else rho > low
+                    score = np.full(len(key), np.inf)
+                    score[band] = key[band] / np.minimum(rho[band], COLUMNS)
+                    keep = score < t_max
+                    xys.append(xy[keep])
+                    scores.append(score[keep])
+                    owners.append(owner[f][ti][keep])
             if last:
                 go = np.zeros(0, np.int64)
             else:

@@ -211,3 +211,113 @@ class AdaptiveKernels:
         px, py = point(t, s, kx, ky, True)
         dr.eval(px, py)
         return px, py
+
+
+class ExactKernels:
+    """The candidate children of exact-intensity adaptive sampling on a Dr.Jit backend (the
+    per-candidate work of ``trihex.runtime.adaptive_exact``; the descent and the tiles'
+    bounds stay on the host).
+
+    One lane per candidate (slot < the tile's bound count): its final position (anchor, child
+    position and the table's full-column offset, mapped to the unit square), the density
+    there, its key and band test, in one kernel; the kept lanes are compacted in (tile, slot)
+    order, the numpy path's, and recomputed from their lane index (the key's uniform comes
+    from a PCG32 stream per lane, so the recomputation draws it again). The arithmetic is
+    the numpy path's up to rounding: every decision is made at the position returned, so
+    the intensity stays exactly the density there.
+    """
+
+    def __init__(self, backend: str, lut, density, child_pos: np.ndarray):
+        if density.means is None:
+            raise ValueError("ExactKernels needs an image density")
+        import drjit as dr
+        self.dr, self.m = dr, jit_module(backend)
+        m = self.m
+        self.packed = lut._lazy
+        cp = np.ascontiguousarray(child_pos).view(np.float64).reshape(-1, 2)
+        self.cpx, self.cpy = m.Float64(cp[:, 0].copy()), m.Float64(cp[:, 1].copy())
+        if self.packed:                      # (K, 666, 2) float16 entries slot <= column
+            p = np.asarray(lut.packed)
+            self.offx = m.Float16(np.ascontiguousarray(p[..., 0]).ravel())
+            self.offy = m.Float16(np.ascontiguousarray(p[..., 1]).ravel())
+        else:                                # (K, 37, 36) complex
+            o = np.ascontiguousarray(lut.offsets).reshape(-1)
+            self.offx, self.offy = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
+        img = density.means[0]
+        self.h, self.w = img.shape
+        self.img = m.Float64(np.ascontiguousarray(img, np.float64).ravel())
+
+    def level(self, base: np.ndarray, types: np.ndarray, rows: np.ndarray,
+              scale: np.ndarray, shift: np.ndarray, slot: np.ndarray, pslot: np.ndarray,
+              need: np.ndarray, rho_factor: float, low: float, last: bool, t_max: float,
+              seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xy (K, 2), score (K,), tile (K,)) of the kept candidates of F tiles: ``base``
+        (F,) complex alpha * anchor, ``types``, ``rows`` (their state's table row), ``scale``
+        and ``shift`` (complex: child-level positions to the unit square), ``slot`` and
+        ``pslot`` (the tile's and its parent's rank), ``need`` (candidates, <= 36);
+        ``rho_factor`` turns the density into a tile's expected kept count; a candidate is
+        kept iff rho is in (low, 36] (``last``: > low) and key / min(rho, 36) < ``t_max``."""
+        dr, m = self.dr, self.m
+        lam, cols = 37, 36
+        need = need.astype(np.int64)
+        first = np.zeros(len(need) + 1, np.int64)
+        np.cumsum(need, out=first[1:])
+        total = int(first[-1])
+        empty = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64))
+        if total == 0:
+            return empty
+
+        def col(a):
+            return np.ascontiguousarray(a, np.float64)
+
+        bx, by = m.Float64(col(base.real)), m.Float64(col(base.imag))
+        cr, ci = m.Float64(col(scale.real)), m.Float64(col(scale.imag))
+        sr, si = m.Float64(col(shift.real)), m.Float64(col(shift.imag))
+        tp = m.UInt32(types.astype(np.uint32))
+        row = m.UInt32(rows.astype(np.uint32))
+        ts = m.Float64(slot.astype(np.float64))
+        tq = m.Float64(pslot.astype(np.float64))
+        tile = m.UInt32(np.repeat(np.arange(len(need), dtype=np.uint32), need))
+        start = m.UInt32(first[:-1].astype(np.uint32))
+        below = float(np.nextafter(1.0, 0.0))
+        full = cols - 1
+        # opaque: literals would be compiled into the kernel, a new kernel per level and seed
+        seed = dr.opaque(m.UInt64, int(seed) & 0xFFFFFFFFFFFFFFFF)
+        rho_factor, low, t_max = (dr.opaque(m.Float64, float(v)) for v in (rho_factor, low, t_max))
+
+        def candidate(lane):
+            t = dr.gather(m.UInt32, tile, lane)
+            s = lane - dr.gather(m.UInt32, start, t)
+            at = dr.gather(m.UInt32, tp, t) * lam + s
+            if self.packed:
+                o = dr.gather(m.UInt32, row, t) * (cols * (cols + 1) // 2) + \
+                    full * (full + 1) // 2 + s
+            else:
+                o = (dr.gather(m.UInt32, row, t) * lam + s) * cols + full
+            kx = dr.gather(m.Float64, bx, t) + dr.gather(m.Float64, self.cpx, at) + \
+                m.Float64(dr.gather(type(self.offx), self.offx, o))
+            ky = dr.gather(m.Float64, by, t) + dr.gather(m.Float64, self.cpy, at) + \
+                m.Float64(dr.gather(type(self.offy), self.offy, o))
+            a, b = dr.gather(m.Float64, cr, t), dr.gather(m.Float64, ci, t)
+            ux = a * kx - b * ky + dr.gather(m.Float64, sr, t)
+            uy = a * ky + b * kx + dr.gather(m.Float64, si, t)
+            inside = (ux >= 0) & (ux < 1) & (uy >= 0) & (uy < 1)
+            ux, uy = dr.clip(ux, 0.0, below), dr.clip(uy, 0.0, below)
+            c = dr.minimum(m.UInt32(ux * self.w), self.w - 1)
+            r = dr.minimum(m.UInt32(uy * self.h), self.h - 1)
+            rho = rho_factor * dr.gather(m.Float64, self.img, r * self.w + c)
+            rng = m.PCG32(dr.width(lane), seed, m.UInt64(lane))
+            key = m.Float64(s) + (dr.gather(m.Float64, ts, t) + (dr.gather(m.Float64, tq, t)
+                                                                  + rng.next_float64()) / lam) / lam
+            band = (rho > low) if last else (rho > low) & (rho <= cols)
+            score = key / dr.minimum(rho, cols)
+            return t, ux, uy, score, inside & band & (score < t_max)
+
+        *_, keep = candidate(dr.arange(m.UInt32, total))
+        sel = dr.compress(keep)
+        if dr.width(sel) == 0:
+            return empty
+        t, ux, uy, score, _ = candidate(sel)
+        dr.eval(t, ux, uy, score)
+        xy = np.stack([ux.numpy(), uy.numpy()], axis=1)
+        return xy, score.numpy(), t.numpy().astype(np.int64)
