@@ -113,9 +113,8 @@ def test07_density_follows_the_request_and_keeps_the_floor(llvm):
     assert lam.mean() == pytest.approx(32.0, rel=1e-6)
     assert lam.min() == pytest.approx(8 + 0.2 * 24, rel=1e-6)
     assert lam.max() > 3 * lam.min()
-    # the film's density channel sees the same map (filter-weighted harmonic mean)
-    ch = img[..., -1]
-    assert np.corrcoef(ch.ravel(), lam.ravel())[0, 1] > 0.9
+    # the film's density channel is the same map
+    assert np.allclose(img[..., -1], lam, rtol=1e-5)
     # realised counts of the adaptive pass per region: within 5 sigma of the request
     lam1 = lam - 8
     assert (integ.counts[0] >= 1).all()

@@ -29,7 +29,7 @@ The budget is Mitsuba's: ``mi.render(scene, spp=S)`` or the sensor's sampler's
 
 1. **Pilot.** Two independent uniform trihex film sets A and B of S0 / 2 samples a pixel
    each, S0 = pilot S (``trihex.plugins.film``); the film's filter splats each channel and
-   its square: every pixel's sample mean and variance, per half.
+   the squares of RGB: every pixel's sample mean and variance, per half.
 2. **Density.** ``trihex.plugins.allocation``: the metric's per-sample error v, smoothed,
    and the intensity lambda = max(S0 + f, c sqrt(v)) that minimises sum v / lambda for the
    budget (f: the floor), from both halves (lambda, the pass's) and from each alone
@@ -39,17 +39,19 @@ The budget is Mitsuba's: ``mi.render(scene, spp=S)`` or the sensor's sampler's
    lambda - S0. Its later dimensions are stratified for each pixel's actual count
    (``trihex.plugins.strata``).
 4. **Combining.** Multiple importance sampling with a partition of unity fixed by the
-   pilot: m_A(x) = (S0/2) / (S0 + lambda1_B(x)) (lambda1 = lambda - S0) depends on B only,
-   m_B on A only, m_Y = 1 - m_A - m_B. Each sample
-   is splatted with weight m / (its technique's intensity), in its value and in the film's
-   weight channel, so the film's ratio is consistent as Mitsuba's own is, no sample's weight
-   depends on its own value (reusing one pilot's values in its own weights biased the
-   image: docs/results.md), and a constant image stays exactly constant. The pilot's traced
-   values stay on the JIT side until the weights are known.
+   pilots, per pixel p of the film: m_A(p) = (S0/2) / (S0 + lambda1_B(p)) (lambda1 =
+   lambda - S0) depends on B only, m_B on A only, m_Y = 1 - m_A - m_B. Each technique is
+   splatted on its own with weight 1 / (its intensity) per sample (a constant S0/2 for the
+   pilots), in its values and in the film's weight channel; the film is sum_t m_t(p) times
+   technique t's block, so numerator and weight are unbiased, the film's ratio is
+   consistent as Mitsuba's own is, no weight depends on a sample's own value (reusing one
+   pilot's values in its own weights biased the image: docs/results.md), and a constant
+   image stays exactly constant. Weights per target pixel (not per sample) let the pilot
+   be splatted as it is traced, its squares alongside for the moments.
 
 Outputs: the film's channels of the nested integrator, plus an AOV ``sample_density``
-(samples per pixel area, as the film's filter sees them); ``str()`` names the last
-render's pilot and adaptive sample counts.
+(the expected samples per pixel area, S0 + lambda1); ``str()`` names the last render's
+pilot and adaptive sample counts.
 """
 from __future__ import annotations
 
@@ -240,9 +242,12 @@ def make_integrator_class(mi, dr):
             lut = sampler._table_call(load_lut, sampler.table)
             key = [int(sampler.base_seed), seed, 0xADA]
             # 1. two independent pilot halves A, B: uniform film sets of S0 / 2 each, traced
-            #    in one wavefront
-            pos0, pix0, half, counts0, sums, parts = self._pilot(scene, sensor, sampler, seed,
-                                                                 key, lut, w, h, h0, spp)
+            #    in one wavefront and splatted unweighted (each half's intensity is constant)
+            pix0, counts0, img_ab = self._pilot(scene, sensor, sampler, seed, key, lut, w, h,
+                                                h0, spp)
+            iw = 4 if mi.has_flag(film.flags(), mi.FilmFlags.Alpha) else 3   # weight channel
+            sums = [np.concatenate([t[..., :3], t[..., -3:], t[..., iw:iw + 1]], -1)
+                    for t in img_ab]
 
             def density(sums):                 # the adaptive intensity a pilot asks for
                 v = smooth(error_weight(*pilot_moments(sums), self.metric), self.smoothing)
@@ -250,22 +255,23 @@ def make_integrator_class(mi, dr):
 
             lam = density(sums[0] + sums[1])                    # both halves: the pass
             lam_ab = [density(t) for t in sums]                 # each alone: MIS weights
-            # 2. the adaptive pass (intensity lam), splatted as it is traced with its MIS
-            #    weight m_Y / lam, m_Y = 1 - m_A - m_B (module docs)
+            # 2. the adaptive pass (intensity lam), each sample splatted with 1 / lam
             lam_px, pos1, pix1, rank1, cnt1 = self._adaptive_points(lam, w, h, s1, lut,
                                                                     key + [2])
-            # per pixel (every intensity is constant over a pixel): m_A = S0/2 / (S0 + lam_B)
-            m_a = h0 / (s0 + lam_ab[1].ravel())
-            m_b = h0 / (s0 + lam_ab[0].ravel())
-            local = s0 + lam_px                  # expected samples per pixel area, all passes
-            block = film.create_block()
-            self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1, local.take(pix1),
-                        2, block=block, weight=((1.0 - m_a - m_b) / lam_px).take(pix1))
-            # 3. each pilot half with weight m_A / (S0 / 2): its own values never enter it
-            m0 = np.where(half == 0, m_a.take(pix0), m_b.take(pix0))
-            self._splat(block, film, pos0, m0 / h0, local.take(pix0), parts)
-            film.put_block(block)
-            self.last = (len(pos0), len(pos1))
+            img_y = self._trace(scene, sensor, sampler, seed, pos1, pix1, rank1, cnt1,
+                                (s0 + lam_px).take(pix1), 2, (1.0 / lam_px).take(pix1),
+                                channels=len(names) + iw)
+            # 3. one film: per pixel m_A A / (S0 / 2) + m_B B / (S0 / 2) + m_Y Y, with
+            #    m_A = S0/2 / (S0 + lam_B) (B's pilot only), m_B alike, m_Y = 1 - m_A - m_B
+            m_a = (h0 / (s0 + lam_ab[1]))[..., None]
+            m_b = (h0 / (s0 + lam_ab[0]))[..., None]
+            img = (m_a / h0) * img_ab[0][..., :-3] + (m_b / h0) * img_ab[1][..., :-3] + \
+                (1.0 - m_a - m_b) * img_y
+            dens = (s0 + lam)[..., None] * img[..., iw:iw + 1]   # develops to S0 + lam
+            film.put_block(mi.ImageBlock(mi.TensorXf(np.concatenate([img, dens], -1)
+                                                     .astype(np.float32)),
+                                         film.crop_offset(), film.rfilter()))
+            self.last = (int(counts0.sum()), len(pos1))
             self.density = s0 + lam
             self.counts = (counts0.reshape(h, w),
                            np.bincount(pix1, minlength=w * h).reshape(h, w))
@@ -275,9 +281,9 @@ def make_integrator_class(mi, dr):
 
         def _pilot(self, scene, sensor, sampler, seed, key, lut, w, h, spw, spp):
             """Both pilot halves (independent uniform film sets of ``spw`` samples a pixel,
-            A's lanes then B's, each sorted by pixel), traced in one wavefront: (positions,
-            pixels, half of every lane, counts per pixel, [A's, B's (H, W, 7) filtered sums
-            for ``pilot_moments``], traced parts)."""
+            A's lanes then B's, each sorted by pixel), traced in one wavefront and splatted
+            with weight 1: (pixel of every lane, counts per pixel, [A's, B's (H, W, C + 3)
+            images: the film's channels but the density, then the squares of RGB])."""
             from trihex.plugins.film import film_set
             film = sensor.film()
             cols = {"pos": [], "pix": [], "rank": [], "cnt": [], "half": []}
@@ -295,16 +301,15 @@ def make_integrator_class(mi, dr):
                 counts += n_k
                 del fs
             pos, pix, rank, cnt, half = (np.concatenate(v) for v in cols.values())
-            # one 7-channel block: half A in rows 0 .. H - 1, B below it past a gap that
-            # the filter's footprint cannot cross (half the splats of a 14-channel block)
+            # one block: half A in rows 0 .. H - 1, B below it past a gap that the filter's
+            # footprint cannot cross (one splat a sample, whichever its half)
             gap = 2 * int(np.ceil(film.rfilter().radius())) + 1
-            stats = mi.ImageBlock([w, 2 * h + gap], [0, 0], 7, film.rfilter())
-            parts = self._trace(scene, sensor, sampler, seed, pos, pix, rank.astype(np.uint32),
-                                cnt.astype(np.uint32), spp, half, stats=(stats, h + gap),
-                                group=half.astype(np.int64) * (w * h) + pix)
-            t = stats.tensor().numpy().astype(np.float64)
-            t = [t[:h], t[h + gap:]]
-            return pos, pix, half, counts, t, parts
+            iw = 4 if mi.has_flag(film.flags(), mi.FilmFlags.Alpha) else 3
+            n_ch = iw + len(self.aov_names()) + 3
+            t = self._trace(scene, sensor, sampler, seed, pos, pix, rank.astype(np.uint32),
+                            cnt.astype(np.uint32), spp, half, 1.0, channels=n_ch,
+                            group=half.astype(np.int64) * (w * h) + pix, shift=(half, h + gap))
+            return pix, counts, [t[:h], t[h + gap:]]
 
         def _adaptive_points(self, lam1, w, h, s1, lut, key):
             """The adaptive pass's intensity per pixel ((H W,), samples per pixel area: the
@@ -329,16 +334,19 @@ def make_integrator_class(mi, dr):
             return lam_px, xy.take(order, axis=0), pixel.take(order), rank, count
 
         def _trace(self, scene, sensor, sampler, seed, pos, pixel, rank, count, lam, epoch,
-                   stats=None, block=None, weight=None, group=None):
+                   weight, channels, group=None, shift=None):
             """``camera.trace`` of film points sorted by pixel, in wavefronts of whole pixels
-            (a pixel's stratified set in one wavefront), in the same kernel: ``stats`` (an
-            image block and the row shift of half B's lanes) accumulating RGB, their squares
-            and the count through the film's filter, or the samples
-            splatted into ``block`` with ``weight`` and ``lam`` (the local spp) as the density
-            channel. Returns [(first lane, last lane + 1, the lanes' film points, evaluated
-            columns)] (none when splatted)."""
+            (a pixel's stratified set in one wavefront), each sample splatted in the same
+            kernel with ``weight`` (``lam``: the local spp) through the film's filter into a
+            block of the film's ``channels`` but the density, plus RGB squared if
+            ``shift`` = (rows, offset) moves the lanes with rows = 1 down by ``offset``
+            (the pilot's half B). Returns the block as an (H', W, C') array."""
+            film = sensor.film()
+            w, h = (int(v) for v in film.crop_size())
             lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
-            out = []
+            weight = np.broadcast_to(np.asarray(weight, np.float32), (len(pos),))
+            rows = h if shift is None else h + shift[1]
+            block = mi.ImageBlock([w, rows], film.crop_offset(), channels, film.rfilter())
             group = pixel if group is None else group
             for a, b in chunks(group):
                 ep = epoch if np.isscalar(epoch) else epoch[a:b]
@@ -346,28 +354,15 @@ def make_integrator_class(mi, dr):
                 p = camera.points(mi, pos[a:b])
                 cols = camera.trace(mi, dr, scene, sensor, sampler, self.nested, p, lam[a:b],
                                     evaluate=False)
-                if block is not None:
-                    camera.splat(mi, block, sensor.film(), p, cols, weight[a:b],
-                                 extra=(lam[a:b],))
-                    dr.eval(block.tensor())
-                    continue
-                if stats is not None:          # through the film's filter, in this kernel
-                    block, shift = stats
-                    in_b = camera.jit_array(mi.Float, ep, np.float32)
-                    rgb = cols[:3]
-                    block.put(p + mi.Vector2f(0.0, in_b * shift),
-                              rgb + [c * c for c in rgb] + [mi.Float(1.0)])
-                    dr.schedule(block.tensor())
-                dr.eval(cols, p)
-                out.append((a, b, p, cols))
+                extra = ()
+                if shift is not None:
+                    down = camera.jit_array(mi.Float, shift[0][a:b], np.float32)
+                    p = p + mi.Vector2f(0.0, down * float(shift[1]))
+                    extra = tuple(c * c for c in cols[:3])
+                camera.splat(mi, block, film, p, cols, weight[a:b], extra=extra)
+                dr.eval(block.tensor())
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
-            return out
-
-        def _splat(self, block, film, pos, weight, lam, parts):
-            """Splat the traced columns at ``pos`` with ``weight``, and ``lam`` (the local
-            spp) as the density channel."""
-            for a, b, p, cols in parts:
-                camera.splat(mi, block, film, p, cols, weight[a:b], extra=(lam[a:b],))
+            return block.tensor().numpy().astype(np.float64)
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             return self.nested.sample(scene, sampler, ray, medium, active)

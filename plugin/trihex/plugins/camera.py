@@ -76,13 +76,13 @@ def trace(mi, dr, scene, sensor, sampler, nested, p, spp_here: np.ndarray | floa
 
 def splat(mi, block, film, p, cols: list, weight: np.ndarray | float,
           extra: tuple = ()) -> None:
-    """Splat the columns ``cols`` (from ``trace``) and the ``extra`` host columns at the
-    crop-window points ``p`` (``points``), every channel times ``weight`` (the weight channel
-    holds ``weight`` itself)."""
+    """Splat the columns ``cols`` (from ``trace``) and the ``extra`` columns (host arrays or
+    JIT Floats) at the crop-window points ``p`` (``points``), every channel times ``weight``
+    (the weight channel holds ``weight`` itself)."""
     import drjit as dr
     n = dr.width(p)
     w = jit_array(mi.Float, np.broadcast_to(np.asarray(weight, np.float32), (n,)), np.float32)
     alpha = mi.has_flag(film.flags(), mi.FilmFlags.Alpha)
     out = cols[:3] + (cols[3:4] if alpha else []) + [mi.Float(1.0)] + cols[4:] + \
-        [jit_array(mi.Float, e, np.float32) for e in extra]
+        [jit_array(mi.Float, e, np.float32) if isinstance(e, np.ndarray) else e for e in extra]
     block.put(p + mi.ScalarVector2f(film.crop_offset()), [c * w for c in out])
