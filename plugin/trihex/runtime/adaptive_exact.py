@@ -163,6 +163,7 @@ class ExactSampler:
         pslot = np.zeros(sets, np.int64)
         scale = self.n / density.mean
         xys, scores, owners = [], [], []
+        detail = by_score or sets > 1       # scores and owners needed
         full = np.int64(COLUMNS - 1)
         t_max = T_MAX if fixed else 1.0
         for level in range(self.last_level + 1):
@@ -184,10 +185,10 @@ class ExactSampler:
                     pscale[owner[emit]] * hx.ALPHA_C ** (EXTRA_LEVELS - level - 1),
                     pshift[owner[emit]], slot[emit], pslot[emit],
                     np.minimum(np.ceil(cmax[emit] * t_max), COLUMNS), float(scale * area),
-                    low, last, t_max, int(rng.integers(1 << 63)))
+                    low, last, t_max, int(rng.integers(1 << 63)), detail=detail)
                 xys.append(xy)
-                scores.append(score)
-                owners.append(owner[emit][t])
+                scores.append(score if detail else np.zeros(0))
+                owners.append(owner[emit][t] if detail else np.zeros(0, np.int64))
             else:
                 for c in range(0, len(emit), CHUNK):
                     f = emit[c:c + CHUNK]
@@ -229,6 +230,9 @@ class ExactSampler:
             slot = np.tile(np.arange(_LAM), len(go))[alive]
         if not xys:
             return np.zeros((0, 2)), np.zeros(0, np.int64)
+        if not detail:                      # one set, in no particular order
+            xy = xys[0] if len(xys) == 1 else np.concatenate(xys)
+            return xy, np.zeros(len(xy), np.int64)
         xy, score, own = np.concatenate(xys), np.concatenate(scores), np.concatenate(owners)
         if by_score:
             order = np.lexsort((score, own))

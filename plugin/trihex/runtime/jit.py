@@ -250,8 +250,10 @@ class ExactKernels:
     def level(self, base: np.ndarray, types: np.ndarray, rows: np.ndarray,
               scale: np.ndarray, shift: np.ndarray, slot: np.ndarray, pslot: np.ndarray,
               need: np.ndarray, rho_factor: float, low: float, last: bool, t_max: float,
-              seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(xy (K, 2), score (K,), tile (K,)) of the kept candidates of F tiles: ``base``
+              seed: int, detail: bool = True
+              ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """(xy (K, 2), score (K,), tile (K,)) of the kept candidates of F tiles (score and
+        tile None unless ``detail``: a single set in no particular order needs neither): ``base``
         (F,) complex alpha * anchor, ``types``, ``rows`` (their state's table row), ``scale``
         and ``shift`` (complex: child-level positions to the unit square), ``slot`` and
         ``pslot`` (the tile's and its parent's rank), ``need`` (candidates, <= 36);
@@ -263,7 +265,8 @@ class ExactKernels:
         first = np.zeros(len(need) + 1, np.int64)
         np.cumsum(need, out=first[1:])
         total = int(first[-1])
-        empty = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64))
+        empty = (np.zeros((0, 2)), np.zeros(0) if detail else None,
+                 np.zeros(0, np.int64) if detail else None)
         if total == 0:
             return empty
 
@@ -318,6 +321,9 @@ class ExactKernels:
         if dr.width(sel) == 0:
             return empty
         t, ux, uy, score, _ = candidate(sel)
-        dr.eval(t, ux, uy, score)
-        xy = np.stack([ux.numpy(), uy.numpy()], axis=1)
+        dr.eval(t, ux, uy, score) if detail else dr.eval(ux, uy)
+        xy = np.empty((dr.width(sel), 2))
+        xy[:, 0], xy[:, 1] = ux.numpy(), uy.numpy()
+        if not detail:
+            return xy, None, None
         return xy, score.numpy(), t.numpy().astype(np.int64)
