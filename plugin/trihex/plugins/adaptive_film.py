@@ -346,7 +346,11 @@ def make_integrator_class(mi, dr):
             lam = np.broadcast_to(np.asarray(lam, np.float64), (len(pos),))
             weight = np.broadcast_to(np.asarray(weight, np.float32), (len(pos),))
             rows = h if shift is None else h + shift[1]
-            block = mi.ImageBlock([w, rows], film.crop_offset(), channels, film.rfilter())
+            # a power-of-two channel count: Mitsuba's LLVM splat of 5, 6 or 7 channels costs
+            # 3-4x that of 4 or 8 (docs/results.md); the padding channels stay zero
+            padded = 1 << (channels - 1).bit_length()
+            block = mi.ImageBlock([w, rows], film.crop_offset(), padded, film.rfilter())
+            zeros = (mi.Float(0.0),) * (padded - channels)
             group = pixel if group is None else group
             for a, b in chunks(group):
                 ep = epoch if np.isscalar(epoch) else epoch[a:b]
@@ -359,10 +363,10 @@ def make_integrator_class(mi, dr):
                     down = camera.jit_array(mi.Float, shift[0][a:b], np.float32)
                     p = p + mi.Vector2f(0.0, down * float(shift[1]))
                     extra = tuple(c * c for c in cols[:3])
-                camera.splat(mi, block, film, p, cols, weight[a:b], extra=extra)
+                camera.splat(mi, block, film, p, cols, weight[a:b], extra=extra + zeros)
                 dr.eval(block.tensor())
             sampler.seed(0, 1)          # drop the per-lane state (as mi.render does)
-            return block.tensor().numpy().astype(np.float64)
+            return block.tensor().numpy()[..., :channels].astype(np.float64)
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             return self.nested.sample(scene, sampler, ray, medium, active)
