@@ -187,3 +187,23 @@ def test07_adaptive_labels_wrap_the_integrator():
     Spec.filter = "box"
     assert not pixel.adaptive_fits(Spec, "adaptive-stop", 64)
     assert pixel.adaptive_fits(Spec, "multijitter", 64)
+
+
+def test08_the_held_out_oracle_sees_through_isolated_outliers():
+    """A variance concentrated where it really is gives the same gain in sample and held
+    out; outliers that fall in other pixels in every half (rare bright paths) give the
+    in-sample oracle a large gain and the held-out one none."""
+    import numpy as np
+    from trihex.plugins.allocation import oracle_gain
+    from trihex.studies.pixel import heldout_gain, oracle_stats
+    v = np.full((32, 32), 0.01)
+    v[8:16, 8:16] = 1.0
+    assert heldout_gain(v, v, sigma=0.5) == pytest.approx(oracle_gain(v), rel=0.1)
+    assert heldout_gain(np.ones((8, 8)), np.ones((8, 8))) == pytest.approx(1.0)
+    rng = np.random.default_rng(0)
+    ref = np.full((32, 32, 3), 0.5)
+    imgs = ref + 0.01 * rng.standard_normal((16, 32, 32, 3))
+    spikes = rng.random((16, 32, 32)) < 0.01                 # a firefly anywhere, rarely
+    imgs[spikes] += 50.0
+    st = oracle_stats(imgs, ref)
+    assert st["oracle_relmse"] < 0.4 and st["oracle_heldout_relmse"] > 0.8

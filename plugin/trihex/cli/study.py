@@ -349,9 +349,12 @@ def _print_render_summary(summ: dict, bias: dict, what: str, width: int) -> None
               f"z = {b['z_image']:+.2f}; pixels with |z| > 3: "
               f"{100 * b['frac_pixels_3sigma']:.2f} %{sq}")
         if key.endswith("|multijitter") and "oracle_relmse" in b:
+            held = (f"; allocating from one half of them and scored on the other: relMSE "
+                    f"x{b['oracle_heldout_relmse']:.3f}, MSE x{b['oracle_heldout_mse']:.3f}"
+                    if "oracle_heldout_relmse" in b else "")
             print(f"oracle {key.split('|')[0]}: an allocation knowing every pixel's variance "
                   f"gives relMSE x{b['oracle_relmse']:.3f}, MSE x{b['oracle_mse']:.3f} of "
-                  f"uniform multijitter (from these {b['renders']} renders)")
+                  f"uniform multijitter (from these {b['renders']} renders){held}")
 
 
 # ------------------------------------------------------------------------- pixel sets

@@ -396,7 +396,7 @@ def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
     path = out / "pixel_bias.json"
     cache = _read_json(path)
     keys = [scenefile.digest(spec.key, refs[spec.label]["key"], sampler_fingerprint(s), spp,
-                             renders, BIAS_SEED, "bias-v2") for spec, s in jobs]
+                             renders, BIAS_SEED, "bias-v3") for spec, s in jobs]
     todo = [j for j, key in enumerate(keys) if key not in cache]
     items = [(_image_task(jobs[j][0], jobs[j][1], spp, BIAS_SEED + SEED_STRIDE * k, variant),)
              for j in todo for k in range(renders)]
@@ -436,12 +436,39 @@ def bias_stats(imgs: np.ndarray, ref: np.ndarray, spp: int) -> dict:
 
 def oracle_stats(imgs: np.ndarray, ref: np.ndarray) -> dict:
     """What an allocation that knew every pixel's variance could gain over these renders'
-    uniform one (``allocation.oracle_gain``), for relMSE and MSE, from the per-pixel
-    variance over the stack (its noise makes the figure slightly optimistic)."""
+    uniform one (``allocation.oracle_gain``), for relMSE and MSE: in-sample, from the
+    per-pixel variance over the stack (optimistic where rare bright paths make the
+    variance's estimate itself noisy: it then knows where the outliers fell), and held
+    out, allocating from one half's variance (smoothed by ``HELDOUT_SIGMA`` pixels) and
+    scoring on the other's, both ways."""
     from trihex.plugins.allocation import REL_EPS, oracle_gain
     var = imgs.var(axis=0, ddof=1)
-    return {"oracle_relmse": oracle_gain((var / (ref * ref + REL_EPS)).mean(axis=-1)),
-            "oracle_mse": oracle_gain(var.mean(axis=-1))}
+    w = 1.0 / (ref * ref + REL_EPS)
+    out = {"oracle_relmse": oracle_gain((var * w).mean(axis=-1)),
+           "oracle_mse": oracle_gain(var.mean(axis=-1))}
+    if len(imgs) >= 4:
+        half = len(imgs) // 2
+        a, b = imgs[:half].var(axis=0, ddof=1), imgs[half:].var(axis=0, ddof=1)
+        out["oracle_heldout_relmse"] = heldout_gain((a * w).mean(-1), (b * w).mean(-1))
+        out["oracle_heldout_mse"] = heldout_gain(a.mean(-1), b.mean(-1))
+    return out
+
+
+#: Smoothing (pixels) of the held-out oracle's variance estimate.
+HELDOUT_SIGMA = 2.0
+
+
+def heldout_gain(v_a: np.ndarray, v_b: np.ndarray, sigma: float = HELDOUT_SIGMA) -> float:
+    """The error (relative to uniform sampling) of the allocation lambda ∝ sqrt(smoothed
+    v_a) scored on v_b, averaged with the same the other way round (1: no gain)."""
+    from trihex.plugins.allocation import smooth
+
+    def one(v, u):
+        lam = np.sqrt(np.maximum(smooth(v, sigma), 0.0))
+        lam = np.maximum(lam, 1e-6 * max(lam.max(), 1e-300))
+        lam /= lam.mean()
+        return float(np.mean(u / lam) / np.mean(u)) if u.mean() > 0 else 1.0
+    return 0.5 * (one(v_a, v_b) + one(v_b, v_a))
 
 
 def run_study(out: Path, specs, samplers=SAMPLERS, spps=(1, 4, 16, 64, 256), seeds: int = 4,
