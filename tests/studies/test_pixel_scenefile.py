@@ -207,3 +207,12 @@ def test08_the_held_out_oracle_sees_through_isolated_outliers():
     imgs[spikes] += 50.0
     st = oracle_stats(imgs, ref)
     assert st["oracle_relmse"] < 0.4 and st["oracle_heldout_relmse"] > 0.8
+
+
+def test09_bias_seeds_are_distinct_32_bit_seeds():
+    """More than 128 bias renders once overflowed Mitsuba's 32-bit seed (a traceback)."""
+    from trihex.studies.pixel import BIAS_SEED, bias_seed
+    from trihex.studies.cells import SEED_STRIDE
+    seeds = [bias_seed(k) for k in range(4096)]
+    assert len(set(seeds)) == 4096 and max(seeds) < 1 << 32
+    assert seeds[:128] == [BIAS_SEED + SEED_STRIDE * k for k in range(128)]

@@ -97,6 +97,12 @@ BIAS_SEED = 1 << 31
 MIN_CHUNKS_FILE = 4            # a --scene file's reference: at least 4 chunks
 
 
+def bias_seed(k: int) -> int:
+    """Render seed of the k-th bias render: BIAS_SEED + SEED_STRIDE k for the first 128
+    (Mitsuba's seeds are 32-bit), then the same strides shifted by k // 128."""
+    return BIAS_SEED + SEED_STRIDE * (k % 128) + k // 128
+
+
 def chunk_seed(k: int) -> int:
     """Render seed of reference chunk k (the same formula as the historic references)."""
     return 977 * SEED_STRIDE // 1024 + 7919 * k
@@ -398,7 +404,7 @@ def _bias(specs, refs, samplers, renders, be, variant, out, progress, counts,
     keys = [scenefile.digest(spec.key, refs[spec.label]["key"], sampler_fingerprint(s), spp,
                              renders, BIAS_SEED, "bias-v3") for spec, s in jobs]
     todo = [j for j, key in enumerate(keys) if key not in cache]
-    items = [(_image_task(jobs[j][0], jobs[j][1], spp, BIAS_SEED + SEED_STRIDE * k, variant),)
+    items = [(_image_task(jobs[j][0], jobs[j][1], spp, bias_seed(k), variant),)
              for j in todo for k in range(renders)]
     imgs: dict = {}
     bar = tqdm(total=len(items), desc="bias", disable=not progress, leave=False)
@@ -701,7 +707,7 @@ def bias_check(out: Path, scene_name: str, res: int, renders: int = 16, spp: int
     scene = rd.load_scene(scene_name, sampler, spp, res, **(params or {}))
     imgs = []
     for k in tqdm(range(renders), desc=f"bias {scene_name}", disable=not progress, leave=False):
-        imgs.append(rd.render(scene, spp, seed=BIAS_SEED + SEED_STRIDE * k)[0])
+        imgs.append(rd.render(scene, spp, seed=bias_seed(k))[0])
     return bias_stats(np.stack(imgs), ref, spp)
 
 
