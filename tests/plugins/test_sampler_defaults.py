@@ -47,12 +47,15 @@ def test01_auto_picks_film_mode_by_filter_and_integrator(llvm):
 
 @llvm_only
 def test02_auto_renders_as_the_mode_it_picks(llvm):
-    """Bit for bit: auto under a gaussian filter is film mode, under a box filter pixel mode."""
+    """auto under a gaussian filter renders as film mode (up to the rounding of the
+    filter's scatter-adds, whose order follows the threads: CI saw 1-ulp differences), under
+    a box filter as pixel mode, bit for bit; pixel mode under the gaussian is far off."""
     def img(**kw):
         return np.array(mi.render(mi.load_dict(_scene(**kw)), seed=3))
-    assert np.array_equal(img(), img(mode="film"))
+    auto = img()
+    assert np.allclose(auto, img(mode="film"), rtol=1e-5, atol=1e-6)
     assert np.array_equal(img(filt="box"), img(filt="box", mode="pixel"))
-    assert not np.array_equal(img(), img(mode="pixel"))
+    assert np.abs(auto - img(mode="pixel")).max() > 1e-3
 
 
 @llvm_only
