@@ -141,3 +141,14 @@ def test07_adaptive_renders_with_its_density_channel(tmp_path):
     density = ch["sample_density"]
     assert ch["RGB"].shape == (32, 32, 3) and density.shape[:2] == (32, 32)
     assert abs(density.mean() / 16 - 1) < 0.25 and density.max() > 2 * density.min()
+
+
+def test08_adaptive_in_passes_adds_the_passes_densities(tmp_path):
+    """Two passes of 8 spp (each its own pilot and adaptive set): the density channel
+    counts both passes' samples."""
+    scene = str(scenes_dir() / "sky_object.xml")
+    res = run("render", scene, "--adaptive", "-D", "filter=gaussian", "-D", "res=24",
+              "--spp", "16", "--passes", "2", "-o", "a.exr", "--quiet", cwd=tmp_path)
+    assert _summary(res).group(2, 3, 4, 5) == ("24", "24", "16", "2")
+    density = _exr(tmp_path / "a.exr")["sample_density"]
+    assert abs(density.mean() / 16 - 1) < 0.25

@@ -69,9 +69,11 @@ CHUNK_LANES = 1 << 22
 PILOT = 0.25
 #: The least pilot: a variance needs two samples a pixel.
 MIN_PILOT = 2
-#: The most samples of one render: every sample is held on the host until the film is
-#: splatted (about 40 bytes: position, pixel, rank, count, intensity, RGB, alpha).
-MAX_SAMPLES = 1 << 27
+#: The most samples of one render: the host holds every sample's position, pixel, rank and
+#: count, and the exact set's construction peaks at about 100 bytes a sample (1920 x 1080 at
+#: 16 spp, 33 M samples: 3.4 GB; 2^25 is just above it). ``trihex render --adaptive`` splits
+#: larger budgets into passes.
+MAX_SAMPLES = 1 << 25
 DENSITY_AOV = "sample_density"
 
 
@@ -107,8 +109,9 @@ def check_budget(width: int, height: int, spp: int, share: float) -> tuple[int, 
     total = width * height * spp
     if total > MAX_SAMPLES:
         raise _error(f"{width}x{height} at {spp} spp is {total} samples, over the "
-                     f"{MAX_SAMPLES} one render holds (about 40 bytes each on the host): "
-                     "lower spp or the film size")
+                     f"{MAX_SAMPLES} one render holds (about 100 bytes each at the host's "
+                     "peak): lower spp or the film size, or render in passes (`trihex render "
+                     "--adaptive` does)")
     return pilot_split(spp, share)
 
 

@@ -114,14 +114,12 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
              res: tuple[int, int] | None = None, passes: int | None = None,
              adaptive: bool = False) -> Job:
     """Parse, edit and load the scene (every error one line); a :class:`Job`. ``adaptive``:
-    the scene's integrator inside ``trihex_adaptive`` (one pass: it splits its own work)."""
+    the scene's integrator inside ``trihex_adaptive``, in passes of at most its
+    ``MAX_SAMPLES`` samples (each pass its own pilot and adaptive set) unless ``passes``."""
     import mitsuba as mi
     if adaptive and sampler != "trihex":
         raise RenderError(f"--adaptive places the samples with the trihex sampler; it needs "
                           f"--sampler trihex (got '{sampler}')")
-    if adaptive and passes not in (None, 1):
-        raise RenderError("--adaptive renders in one pass (trihex_adaptive splits its own "
-                          "work); drop --passes")
     if sampler not in SAMPLERS:
         raise RenderError(f"unknown sampler '{sampler}'; valid: {', '.join(SAMPLERS)}")
     if props and sampler != "trihex":
@@ -160,6 +158,14 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
         raise RenderError(f"film {size[0]}x{size[1]} is over {MAX_PIXELS} pixels; "
                           "give a smaller --res")
     n = int(sensors[0].sampler().sample_count())
+    if passes is None:
+        lanes = PASS_LANES
+        if adaptive:                          # each pass its own pilot and adaptive set
+            from trihex.plugins.adaptive_film import MAX_SAMPLES
+            lanes = MAX_SAMPLES
+        passes = plan_passes(size[0] * size[1], n, lanes)
+    elif n % passes:
+        raise RenderError(f"--passes {passes} does not divide the {n} samples per pixel")
     if adaptive:
         from trihex.plugins.adaptive_film import check_budget
         film = sensors[0].film()
@@ -167,14 +173,9 @@ def load_job(path: Path, *, spp: int | None, sampler: str, props: dict | None = 
             raise RenderError(f"--adaptive needs a reconstruction filter other than the box "
                               f"(scene {path} uses box): set <rfilter type=\"gaussian\"/>")
         try:
-            check_budget(size[0], size[1], n, scene.integrator().pilot)
+            check_budget(size[0], size[1], n // passes, scene.integrator().pilot)
         except Exception as exc:                # noqa: BLE001 - a PluginError, one line
             raise RenderError(str(exc)) from None
-        return Job(scene, str(path), size, n, 1)
-    if passes is None:
-        passes = plan_passes(size[0] * size[1], n)
-    elif n % passes:
-        raise RenderError(f"--passes {passes} does not divide the {n} samples per pixel")
     return Job(scene, str(path), size, n, passes)
 
 
@@ -214,7 +215,8 @@ def pass_seed(seed: int, index: int) -> int:
 
 
 def render_job(job: Job, seed: int = 0, progress: bool = True) -> tuple[np.ndarray, list[str]]:
-    """(the mean image of the job's passes, (H, W, C) float32; the film's channel names)."""
+    """(the mean image of the job's passes, (H, W, C) float32, but the sample density
+    summed; the film's channel names)."""
     import drjit as dr
     import mitsuba as mi
     from tqdm import tqdm
@@ -243,7 +245,11 @@ def render_job(job: Job, seed: int = 0, progress: bool = True) -> tuple[np.ndarr
                 a = np.array(bmp, dtype=np.float64).reshape(bmp.height(), bmp.width(), -1)
             acc = a if acc is None else acc + a
             bar.update(1)
-    return (acc / job.passes).astype(np.float32), names
+    out = acc / job.passes
+    # trihex_adaptive's sample_density counts samples: the passes' densities add up
+    from trihex.plugins.adaptive_film import DENSITY_AOV
+    out[..., [i for i, n in enumerate(names) if n == DENSITY_AOV]] *= job.passes
+    return out.astype(np.float32), names
 
 
 def srgb_preview(image: np.ndarray) -> np.ndarray:
