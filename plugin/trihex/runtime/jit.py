@@ -1,4 +1,6 @@
-"""Dr.Jit backends of the runtime: uniform sets whose points are built on the JIT side.
+"""Dr.Jit backends of the runtime: uniform sets whose points are built on the JIT side
+(``kept_points``), and the per-candidate work of adaptive sampling (``AdaptiveKernels``)
+and of exact-intensity adaptive sampling (``ExactKernels``).
 
 ``sample_uniform(..., backend='llvm' | 'cuda')`` makes every decision on the host as the
 numpy path does (placement, descent to the parents, the exact-n threshold) and leaves the
