@@ -246,8 +246,8 @@ def make_integrator_class(mi, dr):
             key = [int(sampler.base_seed), seed, 0xADA]
             # 1. two independent pilot halves A, B: uniform film sets of S0 / 2 each, traced
             #    in one wavefront and splatted unweighted (each half's intensity is constant)
-            pix0, counts0, img_ab = self._pilot(scene, sensor, sampler, seed, key, lut, w, h,
-                                                h0, spp)
+            counts0, img_ab = self._pilot(scene, sensor, sampler, seed, key, lut, w, h, h0,
+                                          spp)
             iw = 4 if mi.has_flag(film.flags(), mi.FilmFlags.Alpha) else 3   # weight channel
             sums = [np.concatenate([t[..., :3], t[..., -3:], t[..., iw:iw + 1]], -1)
                     for t in img_ab]
@@ -285,34 +285,46 @@ def make_integrator_class(mi, dr):
         def _pilot(self, scene, sensor, sampler, seed, key, lut, w, h, spw, spp):
             """Both pilot halves (independent uniform film sets of ``spw`` samples a pixel,
             A's lanes then B's, each sorted by pixel), traced in one wavefront and splatted
-            with weight 1: (pixel of every lane, counts per pixel, [A's, B's (H, W, C + 3)
-            images: the film's channels but the density, then the squares of RGB])."""
+            with weight 1: (counts per pixel, [A's, B's (H, W, C + 3) images: the film's
+            channels but the density, then the squares of RGB])."""
             from trihex.plugins.film import film_set
             film = sensor.film()
-            cols = {"pos": [], "pix": [], "rank": [], "cnt": [], "half": []}
+            sets = [film_set(w, h, spw, key + [k], lut) for k in (0, 1)]
+            sizes = [fs.count for fs in sets]
+            n = sum(sizes)
+            # every lane's column, filled in place (32-bit: no concatenated copies)
+            pos = np.empty((n, 2), np.float32)
+            pix, rank, cnt, half = (np.empty(n, np.uint32) for _ in range(4))
             counts = np.zeros(w * h, np.int64)
-            for k in (0, 1):
-                fs = film_set(w, h, spw, key + [k], lut)
+            for k, fs in enumerate(sets):
+                a = sizes[0] * k
+                b = a + fs.count
                 n_k = fs.counts()
-                cols["pos"].append(fs.lane_points(
-                    np.random.default_rng(key + [k, 1]).random((fs.count, 2))))
-                cols["pix"].append(fs.pixels_of_points())
-                cols["rank"].append(np.arange(fs.count) - np.repeat(
-                    fs.start[:-1].astype(np.int64), n_k))
-                cols["cnt"].append(np.repeat(n_k, n_k))
-                cols["half"].append(np.full(fs.count, k, np.uint32))
                 counts += n_k
-                del fs
-            pos, pix, rank, cnt, half = (np.concatenate(v) for v in cols.values())
+                pix[a:b] = fs.pixels_of_points()
+                # the lanes' film points (``FilmSet.lane_points``) in float32, the precision
+                # they are traced in: cell (frac) plus a uniform jitter, 1/256 pixel
+                p = pos[a:b]
+                p[...] = np.random.default_rng(key + [k, 1]).random((fs.count, 2), np.float32)
+                p += fs.frac
+                p *= np.float32(1 / 256)
+                qy, qx = np.divmod(pix[a:b], np.uint32(w))
+                p[:, 0] += qx
+                p[:, 1] += qy
+                first = np.repeat(fs.start[:-1].astype(np.uint32), n_k)
+                np.subtract(np.arange(fs.count, dtype=np.uint32), first, out=rank[a:b])
+                cnt[a:b] = np.repeat(n_k.astype(np.uint32), n_k)
+                half[a:b] = k
+            del sets
             # one block: half A in rows 0 .. H - 1, B below it past a gap that the filter's
             # footprint cannot cross (one splat a sample, whichever its half)
             gap = 2 * int(np.ceil(film.rfilter().radius())) + 1
             iw = 4 if mi.has_flag(film.flags(), mi.FilmFlags.Alpha) else 3
             n_ch = iw + len(self.aov_names()) + 3
-            t = self._trace(scene, sensor, sampler, seed, pos, pix, rank.astype(np.uint32),
-                            cnt.astype(np.uint32), spp, half, 1.0, channels=n_ch,
-                            group=half.astype(np.int64) * (w * h) + pix, shift=(half, h + gap))
-            return pix, counts, [t[:h], t[h + gap:]]
+            t = self._trace(scene, sensor, sampler, seed, pos, pix, rank, cnt, spp, half, 1.0,
+                            channels=n_ch, group=half * np.uint32(w * h) + pix,
+                            shift=(half, h + gap))
+            return counts, [t[:h], t[h + gap:]]
 
         def _adaptive_points(self, lam1, w, h, s1, lut, key):
             """The adaptive pass's intensity per pixel ((H W,), samples per pixel area: the
