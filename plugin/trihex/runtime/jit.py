@@ -77,6 +77,25 @@ def kept_points(backend: str, table: np.ndarray, entry: np.ndarray, base: np.nda
     return out
 
 
+def table_arrays(backend: str, lut, child_pos: np.ndarray) -> tuple:
+    """(child x, child y, offset x, offset y) of the table on the JIT side, uploaded once per
+    table and backend (cached on the table): ``child_pos`` (T * 37,) complex child positions;
+    the offsets packed (float16, slot <= column) or full (float64, (K, 37, 36))."""
+    cache = lut.__dict__.setdefault("_jit_cache", {})
+    if backend not in cache:
+        m = jit_module(backend)
+        cp = np.ascontiguousarray(child_pos).view(np.float64).reshape(-1, 2)
+        if lut._lazy:                        # (K, 666, 2) float16 entries slot <= column
+            p = np.asarray(lut.packed)
+            off = (m.Float16(np.ascontiguousarray(p[..., 0]).ravel()),
+                   m.Float16(np.ascontiguousarray(p[..., 1]).ravel()))
+        else:                                # (K, 37, 36) complex
+            o = np.ascontiguousarray(lut.offsets).reshape(-1)
+            off = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
+        cache[backend] = (m.Float64(cp[:, 0].copy()), m.Float64(cp[:, 1].copy())) + off
+    return cache[backend]
+
+
 class AdaptiveKernels:
     """The final tiles' children of adaptive sampling on a Dr.Jit backend (the per-child
     work of ``trihex.runtime.adaptive``; the descent and the tiles' refinement bounds stay
@@ -100,18 +119,7 @@ class AdaptiveKernels:
         self.dr, self.m = dr, jit_module(backend)
         m = self.m
         self.packed = lut._lazy
-        cache = lut.__dict__.setdefault("_jit_cache", {})    # the table's arrays, per backend
-        if backend not in cache:
-            cp = np.ascontiguousarray(child_pos).view(np.float64).reshape(-1, 2)
-            if self.packed:                  # (K, 666, 2) float16 entries slot <= column
-                p = np.asarray(lut.packed)
-                off = (m.Float16(np.ascontiguousarray(p[..., 0]).ravel()),
-                       m.Float16(np.ascontiguousarray(p[..., 1]).ravel()))
-            else:                            # (K, 37, 36) complex
-                o = np.ascontiguousarray(lut.offsets).reshape(-1)
-                off = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
-            cache[backend] = (m.Float64(cp[:, 0].copy()), m.Float64(cp[:, 1].copy())) + off
-        self.cpx, self.cpy, self.offx, self.offy = cache[backend]
+        self.cpx, self.cpy, self.offx, self.offy = table_arrays(backend, lut, child_pos)
         self.density = density
         self.means = [m.Float64(np.ascontiguousarray(a).ravel()) for a in density.means]
         self.shapes = [a.shape for a in density.means]
@@ -236,15 +244,7 @@ class ExactKernels:
         self.dr, self.m = dr, jit_module(backend)
         m = self.m
         self.packed = lut._lazy
-        cp = np.ascontiguousarray(child_pos).view(np.float64).reshape(-1, 2)
-        self.cpx, self.cpy = m.Float64(cp[:, 0].copy()), m.Float64(cp[:, 1].copy())
-        if self.packed:                      # (K, 666, 2) float16 entries slot <= column
-            p = np.asarray(lut.packed)
-            self.offx = m.Float16(np.ascontiguousarray(p[..., 0]).ravel())
-            self.offy = m.Float16(np.ascontiguousarray(p[..., 1]).ravel())
-        else:                                # (K, 37, 36) complex
-            o = np.ascontiguousarray(lut.offsets).reshape(-1)
-            self.offx, self.offy = m.Float64(o.real.copy()), m.Float64(o.imag.copy())
+        self.cpx, self.cpy, self.offx, self.offy = table_arrays(backend, lut, child_pos)
         img = density.means[0]
         self.h, self.w = img.shape
         self.img = m.Float64(np.ascontiguousarray(img, np.float64).ravel())
