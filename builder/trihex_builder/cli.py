@@ -19,7 +19,7 @@ class _Parser(argparse.ArgumentParser):
 def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
     p = _Parser(prog=prog, description="Offline builder of the trihex tables. Deterministic for a "
                 "seed (same seed, same bytes).")
-    sub = p.add_subparsers(dest="what", metavar="{tiling,lut,states,repair,banks}",
+    sub = p.add_subparsers(dest="what", metavar="{tiling,lut,states,repair,banks,film-tiles}",
                            parser_class=_Parser, required=True)
     t = sub.add_parser("tiling", help="the tiling table (modifiers, hextiles, rules, ranks)",
                        description="Build the tiling table: triple-edge modifiers, bi-periodic "
@@ -109,6 +109,18 @@ def make_parser(prog: str = "trihex build") -> argparse.ArgumentParser:
                      help="largest pixel-mode spp shipped (default 1024)")
     bnk.add_argument("--film-max-spw", type=int, default=128,
                      help="largest film-mode samples per pixel shipped (default 128)")
+    ftl = sub.add_parser("film-tiles", help="film mode's projective film tiles",
+                         description="Build the projective film tiles of the trihex sampler's "
+                         "film mode (tables/film_tiles.npz): for every count n, tiles of T x T "
+                         "cells with n points a cell, both projections of every cell stratified "
+                         "and blue noise across the cells (about 25 min on 2 cores for the "
+                         "default counts).")
+    ftl.add_argument("--out", default=None, help="default tables/film_tiles.npz")
+    ftl.add_argument("--counts", default="1,2,4,8,16,32,64,128,256",
+                     help="points per cell, comma-separated (default powers of two to 256)")
+    ftl.add_argument("--tiles", type=int, default=4, help="tiles per count (default 4)")
+    ftl.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    ftl.add_argument("--quiet", action="store_true", help="no progress bar")
     for q in (rep, bnk):
         q.add_argument("--table", default="blue", help="table name or path (default blue)")
         q.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -136,7 +148,8 @@ def main(argv: list[str] | None = None, prog: str = "trihex build") -> int:
 def _check_numbers(args) -> None:
     ints = {k: v for k, v in vars(args).items()
             if k in ("solutions", "rank_roots", "rank_level", "patches", "iterations", "min_core",
-                     "workers", "top", "rows", "n", "batch", "max_spp", "film_max_spw")
+                     "workers", "top", "rows", "n", "batch", "max_spp", "film_max_spw",
+                     "tiles")
             and v is not None}
     for k, v in ints.items():
         if v < 1:
@@ -147,6 +160,17 @@ def _check_numbers(args) -> None:
                           "take here)")
     if getattr(args, "smooth", 0.0) < 0:
         raise TrihexError("--smooth must be >= 0")
+
+
+def _counts(text: str) -> list[int]:
+    """--counts: distinct integers 1 .. 1024."""
+    try:
+        counts = sorted({int(v) for v in text.split(",")})
+    except ValueError:
+        raise TrihexError(f"--counts {text!r}: give comma-separated integers, e.g. 4,16,64")
+    if not counts or counts[0] < 1 or counts[-1] > 1024:
+        raise TrihexError(f"--counts {text!r}: every count must be in 1 .. 1024")
+    return counts
 
 
 def _build(args) -> tuple[dict, Path]:
@@ -170,6 +194,12 @@ def _build(args) -> tuple[dict, Path]:
         from trihex.resources import resolve_table, tables_dir
         from trihex.runtime.bank import SHIPPED_DIR
         args.out = str(tables_dir() / SHIPPED_DIR / f"{resolve_table(args.table).stem}.npz")
+    if args.what == "film-tiles" and args.out is None:
+        from trihex.resources import tables_dir
+        from trihex.runtime.film_tiles import FILE
+        args.out = str(tables_dir() / FILE)
+    if args.what == "film-tiles":
+        args.count_list = _counts(args.counts)
     if args.out is None and goal is not None and goal.kind != "blue":
         args.out = f"tables/{goal.name}.npz"
     elif args.out is None:
@@ -196,6 +226,10 @@ def _build(args) -> tuple[dict, Path]:
         from trihex_builder.banks import build_banks
         report = build_banks(args.table, out, max_spp=args.max_spp,
                              film_max_spw=args.film_max_spw, progress=not args.quiet)
+    elif args.what == "film-tiles":
+        from trihex_builder.film_tiles import write_film_tiles
+        report = write_film_tiles(out, args.count_list, tiles=args.tiles, seed=args.seed,
+                                  progress=not args.quiet)
     elif args.what == "repair":
         from trihex_builder.repair import repair_lut
         report = repair_lut(args.table, out, n=args.n, batch=args.batch, seed=args.seed,

@@ -1,4 +1,6 @@
-"""The trihex sampler's film mode (mode='film'): one trihex set over the film's sample grid."""
+"""The trihex sampler's film mode (mode='film') with the trihex film set
+(``film_points='trihex'``): one trihex set over the film's sample grid. The film tiles (the
+default film points) are tested in test_film_tiles.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -81,7 +83,7 @@ def test02b_counts_within_the_prebuilt_range_and_film_banks(lut):
 
 def _sampler(w, h, spp, **props):
     return mi.load_dict({"type": "trihex", "sample_count": spp, "mode": "film",
-                         "film_width": w, "film_height": h, **props})
+                         "film_width": w, "film_height": h, "film_points": "trihex", **props})
 
 
 def _film_points(sampler, w, h, spw):
@@ -221,7 +223,7 @@ def test06_position_coded_render(llvm, case):
     assert err.mean() < 0.0015 and err.max() < 0.01, (err.mean(), err.max())
     grid = {"crop": "30x17", "border": "52x34"}.get(case, "48x30")
     spw = 8 if case == "two-passes" else 16
-    assert "mode='film', " in text and f"film={grid}, samples_per_wavefront={spw}" in text
+    assert "mode='film (tiles " in text and f"film={grid}, samples_per_wavefront={spw}" in text
 
 
 @llvm_only

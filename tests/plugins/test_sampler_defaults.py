@@ -38,11 +38,11 @@ def _mode_after_render(d) -> str:
 
 @llvm_only
 def test01_auto_picks_film_mode_by_filter_and_integrator(llvm):
-    assert _mode_after_render(_scene()) == "auto (film)"
+    assert _mode_after_render(_scene()) == "auto (film: tiles 22x22)"       # 8 spp
     assert _mode_after_render(_scene(filt="box")) == "auto (per-pixel: box filter)"
     assert _mode_after_render(_scene(integrator="ptracer")) == \
         "auto (per-pixel: adjoint integrator)"
-    assert _mode_after_render(_scene(filt="tent")) == "auto (film)"
+    assert _mode_after_render(_scene(filt="tent")) == "auto (film: tiles 22x22)"
 
 
 @llvm_only

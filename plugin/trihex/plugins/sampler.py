@@ -40,6 +40,12 @@
    - |string|
    - The dimensions after the film position: ``cmj``, correlated multi-jittered sets of
      the pixel's count (``trihex.runtime.cmj``); ``trihex``, trihex sets. (Default: ``cmj``)
+ * - film_points
+   - |string|
+   - Film mode's film positions: ``tiles``, a projective film tile (both projections of
+     every pixel-sized cell stratified, blue noise across the cells) where the table
+     ``tables/film_tiles.npz`` has the pass's samples per pixel (powers of two to 256),
+     else the trihex film set; ``trihex``, always the trihex film set. (Default: ``tiles``)
  * - film_width, film_height
    - |int|
    - The film's sample grid (crop size, plus twice the filter border with
@@ -53,11 +59,14 @@ How it samples (the design, with its measurements, is in docs/design.md, "The tr
 sampler"):
 
 * **The film position** (the first ``next_2d`` after ``seed()``/``advance()``: Mitsuba's
-  camera sample). Film mode: one exact-count trihex set of W H spw points over the sample
-  grid, per render seed and pass (``trihex.plugins.film``), sorted by pixel; lane l gets
-  point l, returned relative to the lane's pixel, so it may lie outside [0, 1)^2 (only a
-  non-box filter splats it where it went). Per-pixel mode: point ``permute_kensler(s)`` of
-  a bank set of exactly spp points, chosen and toroidally shifted per pixel and dimension.
+  camera sample). Film mode: per render seed and pass, either one projective film tile
+  repeated over the sample grid, moved by a uniform shift and turned by a random symmetry
+  (``trihex.runtime.film_tiles``; lane l is point l mod spw of the lane's pixel-sized
+  cell), or one exact-count trihex set of W H spw points (``trihex.plugins.film``), sorted
+  by pixel (lane l gets point l). The point is returned relative to the lane's pixel, so
+  it may lie outside [0, 1)^2 (only a non-box filter splats it where it went). Per-pixel
+  mode: point ``permute_kensler(s)`` of a bank set of exactly spp points, chosen and
+  toroidally shifted per pixel and dimension.
 * **The later dimensions** are drawn per pixel: in film mode per the pixel that the film
   point lies in, for that pixel's count n_q. ``dims='cmj'``: correlated multi-jittered sets
   (Kensler's formula per pixel; in film mode a bank of exactly-n_q-point strata, shifted
@@ -93,11 +102,14 @@ from trihex.plugins.registry import (PluginError, check_properties,
 PLUGIN = "trihex"
 PROJECTIONS = ("stratified", "trihex")
 _PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots",
-          "film_width", "film_height", "mode", "dims")
+          "film_width", "film_height", "mode", "dims", "film_points")
 MODES = ("auto", "pixel", "film")
 #: What draws the dimensions after the film position: correlated multi-jittered sets of the
 #: pixel's count, or trihex sets (module docs).
 DIMS = ("cmj", "trihex")
+#: Film mode's film positions: projective film tiles where the table has the pass's
+#: samples per pixel (else the trihex film set), or always the trihex film set.
+FILM_POINTS = ("tiles", "trihex")
 MAX_SAMPLE_COUNT = 1 << 20
 MAX_SETS = 1 << 14                  # a bank's build time grows with its sets
 
@@ -182,6 +194,8 @@ def make_sampler_class(mi, dr):
             self.film_prop = read_film(props)
             self.mode = prop_str(props, "mode", "auto", _error, MODES)
             self.dims = prop_str(props, "dims", "cmj", _error, DIMS)
+            self.film_points = prop_str(props, "film_points", "tiles", _error, FILM_POINTS)
+            self.film_source = ""            # what placed the last film set's points
             self.grid = cmj_grid(self.sample_count())
             self._check_table()
             self._bank_key = None
@@ -378,11 +392,83 @@ def make_sampler_class(mi, dr):
 
         # -- film mode -----------------------------------------------------------------
         def _make_film_set(self) -> None:
+            """This pass's film points: a projective film tile where the table has the
+            pass's samples per pixel, else the trihex film set (module docs, Film mode)."""
+            from trihex.runtime.film_tiles import load_film_tiles
+            tiles = load_film_tiles().get(self.spw) if self.film_points == "tiles" else None
+            if tiles is not None:
+                self._tile_lanes(tiles)
+            else:
+                self._film_set_lanes()
+
+        def _tile_lanes(self, tiles) -> None:
+            """Every lane's film offset, pixel, rank and count from one tile of this pass
+            (``trihex.runtime.film_tiles``; its host twin ``film_points``): lane l is point
+            l mod n of cell l // n, the lane's pixel moved by the pass's shift s; the later
+            dimensions are keyed by the pixel the point lies in (a cell's four quadrants
+            fall in four pixels), with the pixel's count and the point's rank in it."""
+            from trihex.runtime import film_tiles as ft
+            w, h = self.film
+            n, t = self.spw, tiles.side
+            d = ft.draw(tiles, [self.base_seed, self._render_seed, self._pass, 0x711E])
+            pts = ft.transformed(tiles, d)
+            quad, rank, counts = ft.quadrants(pts, d.shift)
+            nq = ft.pixel_counts(counts, d, t, w, h)
+            self._film_banks(int(nq.min()), int(nq.max()))
+            self.film_source = f"tiles {t}x{t}"
+            p32 = pts.astype(np.uint32)
+            words = mi.UInt32((p32[..., 0] | (p32[..., 1] << 16)).reshape(-1))
+            meta = mi.UInt32((rank | (quad << 16)).astype(np.uint32).reshape(-1))
+            cnt = mi.UInt32(counts.astype(np.uint32).reshape(-1))
+            idx = dr.arange(mi.UInt32, w * h * n)
+            cell = idx // n
+            k = idx - cell * n
+            cy = cell // w
+            cx = cell - cy * w
+            ts, ox, oy = (self._opaque(v) for v in (t, *d.offset))
+            fw, fh = self._opaque(w), self._opaque(h)
+
+            def tile_cell(i, j):
+                return ((j + oy) % ts) * ts + (i + ox) % ts
+
+            at = tile_cell(cx, cy) * self._opaque(n) + k
+            word = dr.gather(mi.UInt32, words, at)
+            m = dr.gather(mi.UInt32, meta, at)
+            q = m >> 16
+            px = cx + (q & 1)
+            py = cy + (q >> 1)
+            px = dr.select(px >= fw, px - fw, px)          # around the film
+            py = dr.select(py >= fh, py - fh, py)
+            xl = dr.select(px == 0, fw - 1, px - 1)
+            yu = dr.select(py == 0, fh - 1, py - 1)
+            c3 = dr.gather(mi.UInt32, cnt, tile_cell(xl, yu) * 4 + 3)
+            c2 = dr.gather(mi.UInt32, cnt, tile_cell(px, yu) * 4 + 2)
+            c1 = dr.gather(mi.UInt32, cnt, tile_cell(xl, py) * 4 + 1)
+            c0 = dr.gather(mi.UInt32, cnt, tile_cell(px, py) * 4)
+            before = dr.select(q == 3, 0, dr.select(q == 2, c3, dr.select(q == 1, c3 + c2,
+                                                                          c3 + c2 + c1)))
+            j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667)
+            u = (mi.Float(word & 0xFFFF) + mi.Float(j0 >> 8) * to_unit) * (1.0 / 65536)
+            v = (mi.Float(word >> 16) + mi.Float(j1 >> 8) * to_unit) * (1.0 / 65536)
+            sx, sy = (dr.opaque(mi.Float, c) for c in d.shift)
+            offx = sx + dr.minimum(u, _BELOW_ONE)
+            offy = sy + dr.minimum(v, _BELOW_ONE)
+            wf, hf = mi.Float(fw), mi.Float(fh)
+            offx = dr.select(mi.Float(cx) + offx >= wf, offx - wf, offx)
+            offy = dr.select(mi.Float(cy) + offy >= hf, offy - hf, offy)
+            self.fl_offset = mi.Point2f(offx, offy)
+            self.fl_q = py * fw + px
+            self.fl_r = before + (m & 0xFFFF)
+            self.fl_n = c0 + c1 + c2 + c3
+            self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
+
+        def _film_set_lanes(self) -> None:
             """This pass's film set (a fresh one per render seed and pass) as 2 bytes a lane,
             the banks of the per-pixel sets its pixel counts need, and every lane's film
             offset, pixel, rank and count (module docs, Film mode)."""
             from trihex.runtime.lut import load_lut
             from trihex.plugins.film import film_set
+            self.film_source = "trihex film set"
             w, h = self.film
             n = w * h * self.spw
             fs = film_set(w, h, self.spw, [self.base_seed, self._render_seed, self._pass,
@@ -636,6 +722,8 @@ def make_sampler_class(mi, dr):
                 p["mode"] = self.mode
             if self.dims != "cmj":
                 p["dims"] = self.dims
+            if self.film_points != "tiles":
+                p["film_points"] = self.film_points
             return p
 
         def fork(self):
@@ -658,7 +746,7 @@ def make_sampler_class(mi, dr):
                 for name in ("film_active", "film_note", "_calls", "_pass", "_render_seed",
                              "_fs", "fl_offset", "fl_q", "fl_r", "fl_n", "fl_boff",
                              "fbank", "fperm", "fbank_off", "fbank_mask", "_fbank_key",
-                             "points"):
+                             "points", "film_source"):
                     setattr(c, name, getattr(self, name))
             return c
 
@@ -671,13 +759,16 @@ def make_sampler_class(mi, dr):
             mode = self.mode
             if mode != "pixel" and not jit:
                 mode += " (scalar: per-pixel)"
-            elif mode == "film" and self.film_note:
-                mode += (" (per-pixel: " if self.film_note in FALLBACK else " (") + \
-                    self.film_note + ")"
+            elif mode == "film" and self.film_note in FALLBACK:
+                mode += " (per-pixel: " + self.film_note + ")"
+            elif mode == "film" and (self.film_note or self.film_source):
+                mode += " (" + "; ".join(t for t in (self.film_source, self.film_note) if t) + ")"
             elif mode == "auto" and self.layout is not None:
-                mode += " (per-pixel: " + self.film_note + ")" if self.film_note else " (film)"
+                mode += " (per-pixel: " + self.film_note + ")" if self.film_note else \
+                    f" (film: {self.film_source})" if self.film_source else " (film)"
             return (f"TrihexSampler[sample_count={self.sample_count()}, mode='{mode}', "
-                    f"dims='{self.dims}', table='{self.table}', sets={self.n_sets}, "
+                    f"dims='{self.dims}', film_points='{self.film_points}', "
+                    f"table='{self.table}', sets={self.n_sets}, "
                     f"projections='{self.projections}', "
                     f"emitter_slots='{self.slots_text}', seed={self.base_seed}{extra}]")
 
