@@ -29,6 +29,7 @@ WORK = {
     ("trihex/runtime/bank.py", "build_bank"),
     ("trihex_builder/build.py", "build_tiling"),
     ("trihex_builder/lut.py", "build_lut"),
+    ("trihex_builder/film_tiles.py", "build_tile"),
 }
 
 

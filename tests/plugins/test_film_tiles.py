@@ -35,12 +35,13 @@ def test02_draws_keep_strata_and_count_pixels(tiles):
         for c in range(2):
             assert np.array_equal(np.sort((p[..., c].astype(np.int64) * 16) >> 16, axis=-1),
                                   np.broadcast_to(np.arange(16), p.shape[:-1]))
-        for w, h in ((24, 16), (13, 7)):                   # 13 x 7: seams at the film wrap
+        for w, h in ((24, 16), (13, 7), (41, 35)):         # seams at the film wrap
             pts = ft.film_points(tl, d, w, h)
             pix = np.floor(pts).astype(np.int64)
             real = np.bincount(pix[:, 1] * w + pix[:, 0], minlength=w * h).reshape(h, w)
             _, _, counts = ft.quadrants(p, d.shift)
             assert np.array_equal(ft.pixel_counts(counts, d, tl.side, w, h), real)
+            assert ft.count_range(counts, d, tl.side, w, h) == (real.min(), real.max())
             assert real.sum() == w * h * 16
 
 

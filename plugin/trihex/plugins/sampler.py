@@ -413,8 +413,7 @@ def make_sampler_class(mi, dr):
             d = ft.draw(tiles, [self.base_seed, self._render_seed, self._pass, 0x711E])
             pts = ft.transformed(tiles, d)
             quad, rank, counts = ft.quadrants(pts, d.shift)
-            nq = ft.pixel_counts(counts, d, t, w, h)
-            self._film_banks(int(nq.min()), int(nq.max()))
+            self._film_banks(*ft.count_range(counts, d, t, w, h))
             self.film_source = f"tiles {t}x{t}"
             p32 = pts.astype(np.uint32)
             words = mi.UInt32((p32[..., 0] | (p32[..., 1] << 16)).reshape(-1))

@@ -132,14 +132,26 @@ def tile_cell(i: np.ndarray, j: np.ndarray, d: Draw, side: int) -> np.ndarray:
     return ((j + d.offset[1]) % side) * side + (i + d.offset[0]) % side
 
 
-def pixel_counts(counts: np.ndarray, d: Draw, side: int, width: int, height: int
-                 ) -> np.ndarray:
-    """(H, W) points in every pixel: pixel (x, y) holds quadrant 3 of cell (x-1, y-1), 2 of
-    (x, y-1), 1 of (x-1, y) and 0 of (x, y), around the film."""
-    y, x = np.meshgrid(np.arange(height), np.arange(width), indexing="ij")
+def pixel_counts(counts: np.ndarray, d: Draw, side: int, width: int, height: int,
+                 xs: np.ndarray | None = None, ys: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) points in every pixel (or in pixels ``ys`` x ``xs``): pixel (x, y) holds
+    quadrant 3 of cell (x-1, y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y), around
+    the film."""
+    xs = np.arange(width) if xs is None else xs
+    ys = np.arange(height) if ys is None else ys
+    y, x = np.meshgrid(ys, xs, indexing="ij")
     xl, yu = (x - 1) % width, (y - 1) % height
     return (counts[tile_cell(xl, yu, d, side), 3] + counts[tile_cell(x, yu, d, side), 2]
             + counts[tile_cell(xl, y, d, side), 1] + counts[tile_cell(x, y, d, side), 0])
+
+
+def count_range(counts: np.ndarray, d: Draw, side: int, width: int, height: int
+                ) -> tuple[int, int]:
+    """The least and largest pixel count over the film, from the pixels 0 .. T of each axis
+    (pixel 0 reads the film's last cell; pixels 1 .. T every residue of the tile)."""
+    c = pixel_counts(counts, d, side, width, height, np.arange(min(width, side + 1)),
+                     np.arange(min(height, side + 1)))
+    return int(c.min()), int(c.max())
 
 
 def film_points(tiles: Tiles, d: Draw, width: int, height: int,
