@@ -227,14 +227,15 @@ def make_sampler_class(mi, dr):
         # -- configuration -------------------------------------------------------------
         def _check_table(self) -> None:
             """The table exists and is a LUT table (its metadata: the members are read only
-            when a bank or a film set is built). ``mode='film'`` needs them for every film
-            set: they are loaded here, while Mitsuba loads the rest of the scene; ``auto``
-            loads them at its first film set (a render that falls back never reads them)."""
+            when a bank or a film set is built). ``mode='film'`` with ``film_points='trihex'``
+            needs them for every film set: they are loaded here, while Mitsuba loads the rest
+            of the scene; otherwise they are loaded at the first film set (film tiles, and a
+            render that falls back, never read them)."""
             from trihex.tablefile import TableError
             from trihex.runtime.lut import load_lut, lut_identity
             try:
                 lut_identity(self.table)
-                if self.mode == "film" and jit:   # auto: at its first film set, if any
+                if self.mode == "film" and jit and self.film_points == "trihex":
                     load_lut(self.table)
             except TableError as exc:
                 raise _error(f"property 'table': {exc}") from None
@@ -408,6 +409,7 @@ def make_sampler_class(mi, dr):
             dimensions are keyed by the pixel the point lies in (a cell's four quadrants
             fall in four pixels), with the pixel's count and the point's rank in it."""
             from trihex.runtime import film_tiles as ft
+            from trihex.plugins.camera import jit_array
             w, h = self.film
             n, t = self.spw, tiles.side
             d = ft.draw(tiles, [self.base_seed, self._render_seed, self._pass, 0x711E])
@@ -416,19 +418,30 @@ def make_sampler_class(mi, dr):
             self._film_banks(*ft.count_range(counts, d, t, w, h))
             self.film_source = f"tiles {t}x{t}"
             p32 = pts.astype(np.uint32)
-            words = mi.UInt32((p32[..., 0] | (p32[..., 1] << 16)).reshape(-1))
-            meta = mi.UInt32((rank | (quad << 16)).astype(np.uint32).reshape(-1))
-            cnt = mi.UInt32(counts.astype(np.uint32).reshape(-1))
+            # aligned copies: Dr.Jit reads numpy in place, and the alignment enters the kernel
+            words = jit_array(mi.UInt32, (p32[..., 0] | (p32[..., 1] << 16)).reshape(-1),
+                              np.uint32)
+            meta = jit_array(mi.UInt32, (rank | (quad << 16)).reshape(-1), np.uint32)
+            cnt = jit_array(mi.UInt32, counts.reshape(-1), np.uint32)
+            # the tile column of every film column x and of x - 1 (around the film), the
+            # tile row (times T) of every film row and of y - 1: gathers, not divisions
+            xs, ys = np.arange(w), np.arange(h)
+            cols = jit_array(mi.UInt32, np.concatenate([(xs + d.offset[0]) % t,
+                                                        ((xs - 1) % w + d.offset[0]) % t]),
+                             np.uint32)
+            rows = jit_array(mi.UInt32, t * np.concatenate([(ys + d.offset[1]) % t,
+                                                            ((ys - 1) % h + d.offset[1]) % t]),
+                             np.uint32)
             idx = dr.arange(mi.UInt32, w * h * n)
             cell = idx // n
             k = idx - cell * n
             cy = cell // w
             cx = cell - cy * w
-            ts, ox, oy = (self._opaque(v) for v in (t, *d.offset))
             fw, fh = self._opaque(w), self._opaque(h)
 
-            def tile_cell(i, j):
-                return ((j + oy) % ts) * ts + (i + ox) % ts
+            def tile_cell(i, j, left=False, up=False):
+                return dr.gather(mi.UInt32, rows, j + fh if up else j) + \
+                    dr.gather(mi.UInt32, cols, i + fw if left else i)
 
             at = tile_cell(cx, cy) * self._opaque(n) + k
             word = dr.gather(mi.UInt32, words, at)
@@ -438,11 +451,9 @@ def make_sampler_class(mi, dr):
             py = cy + (q >> 1)
             px = dr.select(px >= fw, px - fw, px)          # around the film
             py = dr.select(py >= fh, py - fh, py)
-            xl = dr.select(px == 0, fw - 1, px - 1)
-            yu = dr.select(py == 0, fh - 1, py - 1)
-            c3 = dr.gather(mi.UInt32, cnt, tile_cell(xl, yu) * 4 + 3)
-            c2 = dr.gather(mi.UInt32, cnt, tile_cell(px, yu) * 4 + 2)
-            c1 = dr.gather(mi.UInt32, cnt, tile_cell(xl, py) * 4 + 1)
+            c3 = dr.gather(mi.UInt32, cnt, tile_cell(px, py, True, True) * 4 + 3)
+            c2 = dr.gather(mi.UInt32, cnt, tile_cell(px, py, False, True) * 4 + 2)
+            c1 = dr.gather(mi.UInt32, cnt, tile_cell(px, py, True, False) * 4 + 1)
             c0 = dr.gather(mi.UInt32, cnt, tile_cell(px, py) * 4)
             before = dr.select(q == 3, 0, dr.select(q == 2, c3, dr.select(q == 1, c3 + c2,
                                                                           c3 + c2 + c1)))
