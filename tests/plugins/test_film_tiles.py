@@ -75,9 +75,11 @@ def _sampler(mi, w, h, spp, **props):
 @pytest.mark.filterwarnings("ignore:.*filter unchecked")
 @pytest.mark.parametrize("w,h,spp", [(13, 7, 16), (8, 8, 4), (5, 9, 1)])
 def test04_lanes_get_the_tile(llvm, tiles, w, h, spp):
-    """Lane l's film position is the host twin's point l (to the jitter inside the 1/65536
-    step); the later dimensions are keyed by the pixel the point lies in: its lanes' ranks
-    are 0 .. n_q - 1, and next_1d hits each 1/n_q stratum of the pixel once."""
+    """The lanes' film positions are the host twin's points (each within the jitter of the
+    1/65536 step of a distinct one), in the order of the pixel each lies in; the later
+    dimensions are keyed by that pixel: its lanes' ranks are 0 .. n_q - 1, and next_1d hits
+    each 1/n_q stratum of the pixel once."""
+    from scipy.spatial import cKDTree
     mi = llvm
     s = _sampler(mi, w, h, spp, seed=5)
     s.seed(3, w * h * spp)
@@ -86,9 +88,8 @@ def test04_lanes_get_the_tile(llvm, tiles, w, h, spp):
     p = off + np.stack([lane_pixel % w, lane_pixel // w], axis=1)
     d = ft.draw(tiles[spp], [5, 3, 0, 0x711E])
     want = ft.film_points(tiles[spp], d, w, h)
-    err = np.abs(p - want)
-    err = np.minimum(err, np.abs(err - [w, h]))            # around the film
-    assert err.max() < 2e-5
+    dist, near = cKDTree(want, boxsize=[w, h]).query(p % [w, h])    # around the film
+    assert dist.max() < 3e-5 and len(np.unique(near)) == len(p)
     assert f"mode='film (tiles {tiles[spp].side}x{tiles[spp].side}; filter unchecked)'" in str(s)
     q = np.array(s.fl_q, dtype=np.int64)
     r = np.array(s.fl_r, dtype=np.int64)
@@ -96,6 +97,7 @@ def test04_lanes_get_the_tile(llvm, tiles, w, h, spp):
     pix = np.floor(p).astype(np.int64) % [w, h]
     inside = np.abs(p - np.round(p)).min(axis=1) > 1e-4     # clear of a pixel border
     assert np.array_equal(q[inside], (pix[:, 1] * w + pix[:, 0])[inside])
+    assert np.all(np.diff(q) >= 0)                          # lanes in pixel order
     u = np.array(s.next_1d())
     for pixel in range(w * h):
         m = q == pixel

@@ -404,73 +404,95 @@ def make_sampler_class(mi, dr):
 
         def _tile_lanes(self, tiles) -> None:
             """Every lane's film offset, pixel, rank and count from one tile of this pass
-            (``trihex.runtime.film_tiles``; its host twin ``film_points``): lane l is point
-            l mod n of cell l // n, the lane's pixel moved by the pass's shift s; the later
-            dimensions are keyed by the pixel the point lies in (a cell's four quadrants
-            fall in four pixels), with the pixel's count and the point's rank in it."""
+            (``trihex.runtime.film_tiles``; its host twin ``film_points``). Lanes are in the
+            order of the pixel each point lies in (so a packet of lanes splats into one
+            pixel's footprint, as multijitter's): pixel q holds, in this order, quadrant 3
+            of cell (x-1, y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y); the host
+            computes the tile's quadrant tables (T^2 n points) and the prefix sum of the
+            pixel counts, the kernel the rest."""
             from trihex.runtime import film_tiles as ft
             from trihex.plugins.camera import jit_array
             w, h = self.film
             n, t = self.spw, tiles.side
             d = ft.draw(tiles, [self.base_seed, self._render_seed, self._pass, 0x711E])
             pts = ft.transformed(tiles, d)
-            quad, rank, counts = ft.quadrants(pts, d.shift)
-            self._film_banks(*ft.count_range(counts, d, t, w, h))
+            quad, _, counts = ft.quadrants(pts, d.shift)
+            order = np.argsort(quad, axis=1, kind="stable")          # a cell's quadrants
+            pts = np.take_along_axis(pts, order[..., None], axis=1)  # one after the other
+            qstart = np.cumsum(counts, axis=1) - counts
+            nq = ft.pixel_counts(counts, d, t, w, h).reshape(-1)
+            self._film_banks(int(nq.min()), int(nq.max()))
             self.film_source = f"tiles {t}x{t}"
+            start = np.zeros(w * h + 1, np.int64)
+            np.cumsum(nq, out=start[1:])
+            hint = np.searchsorted(start, np.arange(w * h, dtype=np.int64) * n, "right") - 1
+            del nq
             p32 = pts.astype(np.uint32)
             # aligned copies: Dr.Jit reads numpy in place, and the alignment enters the kernel
             words = jit_array(mi.UInt32, (p32[..., 0] | (p32[..., 1] << 16)).reshape(-1),
                               np.uint32)
-            meta = jit_array(mi.UInt32, (rank | (quad << 16)).reshape(-1), np.uint32)
-            cnt = jit_array(mi.UInt32, counts.reshape(-1), np.uint32)
-            # the tile column of every film column x and of x - 1 (around the film), the
-            # tile row (times T) of every film row and of y - 1: gathers, not divisions
-            xs, ys = np.arange(w), np.arange(h)
-            cols = jit_array(mi.UInt32, np.concatenate([(xs + d.offset[0]) % t,
-                                                        ((xs - 1) % w + d.offset[0]) % t]),
-                             np.uint32)
-            rows = jit_array(mi.UInt32, t * np.concatenate([(ys + d.offset[1]) % t,
-                                                            ((ys - 1) % h + d.offset[1]) % t]),
-                             np.uint32)
+            cnt = jit_array(mi.UInt32, np.concatenate([counts, qstart], 1).reshape(-1),
+                            np.uint32)
+            start, hint = jit_array(mi.UInt32, start, np.uint32), jit_array(mi.UInt32, hint,
+                                                                            np.uint32)
+            # the tile column of every film column, the tile row (times T) of every row
+            cols = jit_array(mi.UInt32, (np.arange(w) + d.offset[0]) % t, np.uint32)
+            rows = jit_array(mi.UInt32, t * ((np.arange(h) + d.offset[1]) % t), np.uint32)
             idx = dr.arange(mi.UInt32, w * h * n)
-            cell = idx // n
-            k = idx - cell * n
-            cy = cell // w
-            cx = cell - cy * w
+            q, a, b = self._lane_pixels(idx, start, hint)
+            r = idx - a
+            py = q // w
+            px = q - py * w
             fw, fh = self._opaque(w), self._opaque(h)
+            xl = dr.select(px == 0, fw - 1, px - 1)                 # around the film
+            yu = dr.select(py == 0, fh - 1, py - 1)
 
-            def tile_cell(i, j, left=False, up=False):
-                return dr.gather(mi.UInt32, rows, j + fh if up else j) + \
-                    dr.gather(mi.UInt32, cols, i + fw if left else i)
+            def tile_cell(i, j):
+                return dr.gather(mi.UInt32, rows, j) + dr.gather(mi.UInt32, cols, i)
 
-            at = tile_cell(cx, cy) * self._opaque(n) + k
-            word = dr.gather(mi.UInt32, words, at)
-            m = dr.gather(mi.UInt32, meta, at)
-            q = m >> 16
-            px = cx + (q & 1)
-            py = cy + (q >> 1)
-            px = dr.select(px >= fw, px - fw, px)          # around the film
-            py = dr.select(py >= fh, py - fh, py)
-            c3 = dr.gather(mi.UInt32, cnt, tile_cell(px, py, True, True) * 4 + 3)
-            c2 = dr.gather(mi.UInt32, cnt, tile_cell(px, py, False, True) * 4 + 2)
-            c1 = dr.gather(mi.UInt32, cnt, tile_cell(px, py, True, False) * 4 + 1)
-            c0 = dr.gather(mi.UInt32, cnt, tile_cell(px, py) * 4)
-            before = dr.select(q == 3, 0, dr.select(q == 2, c3, dr.select(q == 1, c3 + c2,
-                                                                          c3 + c2 + c1)))
+            c3 = dr.gather(mi.UInt32, cnt, tile_cell(xl, yu) * 8 + 3)
+            c2 = dr.gather(mi.UInt32, cnt, tile_cell(px, yu) * 8 + 2)
+            c1 = dr.gather(mi.UInt32, cnt, tile_cell(xl, py) * 8 + 1)
+            g3, g2, g1 = r < c3, r < c3 + c2, r < c3 + c2 + c1
+            cx = dr.select(g3 | (~g2 & g1), xl, px)                  # the point's cell
+            cy = dr.select(g2, yu, py)
+            quadrant = dr.select(g3, 3, dr.select(g2, 2, dr.select(g1, 1, 0)))
+            within = r - dr.select(g3, 0, dr.select(g2, c3, dr.select(g1, c3 + c2,
+                                                                      c3 + c2 + c1)))
+            tc = tile_cell(cx, cy)
+            k = dr.gather(mi.UInt32, cnt, tc * 8 + 4 + quadrant) + within
+            word = dr.gather(mi.UInt32, words, tc * self._opaque(n) + k)
             j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667)
             u = (mi.Float(word & 0xFFFF) + mi.Float(j0 >> 8) * to_unit) * (1.0 / 65536)
             v = (mi.Float(word >> 16) + mi.Float(j1 >> 8) * to_unit) * (1.0 / 65536)
             sx, sy = (dr.opaque(mi.Float, c) for c in d.shift)
-            offx = sx + dr.minimum(u, _BELOW_ONE)
-            offy = sy + dr.minimum(v, _BELOW_ONE)
+            fx = sx + dr.minimum(u, _BELOW_ONE)                     # in [0, 2)
+            fy = sy + dr.minimum(v, _BELOW_ONE)
+            lane = idx // n
+            ly = lane // w
+            lx = lane - ly * w
             wf, hf = mi.Float(fw), mi.Float(fh)
-            offx = dr.select(mi.Float(cx) + offx >= wf, offx - wf, offx)
-            offy = dr.select(mi.Float(cy) + offy >= hf, offy - hf, offy)
-            self.fl_offset = mi.Point2f(offx, offy)
-            self.fl_q = py * fw + px
-            self.fl_r = before + (m & 0xFFFF)
-            self.fl_n = c0 + c1 + c2 + c3
+            fx = dr.select(mi.Float(cx) + fx >= wf, fx - wf, fx)
+            fy = dr.select(mi.Float(cy) + fy >= hf, fy - hf, fy)
+            self.fl_offset = mi.Point2f(mi.Float(mi.Int32(cx) - mi.Int32(lx)) + fx,
+                                        mi.Float(mi.Int32(cy) - mi.Int32(ly)) + fy)
+            self.fl_q, self.fl_r, self.fl_n = q, r, b - a
             self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
+
+        def _lane_pixels(self, idx, start, hint):
+            """(q, a, b) per lane: the pixel q holding lane idx in pixel order, and its
+            lanes a .. b - 1 (``start``: the first lane of every pixel; ``hint``: the pixel
+            holding lane P spw, the first lane of lane pixel P)."""
+            pixel = idx // self.spw
+            q = dr.gather(mi.UInt32, hint, pixel)
+            a = dr.gather(mi.UInt32, start, q)
+            b = dr.gather(mi.UInt32, start, q + 1)
+
+            def step(q, a, b):
+                return q + 1, b, dr.gather(mi.UInt32, start, q + 2)
+
+            return dr.while_loop((q, a, b), lambda q, a, b: b <= idx, step,
+                                 labels=("q", "a", "b"), label="trihex_film_pixel")
 
         def _film_set_lanes(self) -> None:
             """This pass's film set (a fresh one per render seed and pass) as 2 bytes a lane,
@@ -496,15 +518,7 @@ def make_sampler_class(mi, dr):
             # per lane, once (symbolic: these expressions enter the render kernel)
             idx = dr.arange(mi.UInt32, n)
             pixel = idx // self.spw
-            q = dr.gather(mi.UInt32, hint, pixel)
-            a = dr.gather(mi.UInt32, start, q)
-            b = dr.gather(mi.UInt32, start, q + 1)
-
-            def step(q, a, b):
-                return q + 1, b, dr.gather(mi.UInt32, start, q + 2)
-
-            q, a, b = dr.while_loop((q, a, b), lambda q, a, b: b <= idx, step,
-                                    labels=("q", "a", "b"), label="trihex_film_pixel")
+            q, a, b = self._lane_pixels(idx, start, hint)
             word = dr.gather(mi.UInt32, words, idx >> 1)
             word = word >> ((idx & 1) << 4)
             j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667)
