@@ -83,7 +83,7 @@ def _kernel(p: np.ndarray, around: np.ndarray, s2: float) -> np.ndarray:
     return np.exp(-(d * d).sum(-1) / (2.0 * s2))
 
 
-def _swap_step(ys, jx, jy, local, n, cells, nb, off, s2, o, start):
+def _swap_step(ys, local, n, cells, nb, off, s2, o, start):
     """One swap step over the cells of a class: pairs (k, k + o) of x strata."""
     k = (np.arange(n) + start) % n
     a = k[(np.arange(n) % (2 * o)) < o]
@@ -155,7 +155,7 @@ def build_tile(n: int, seed: int, side: int | None = None, sweeps: int = SWEEPS,
         for _ in range(2 * sweeps):
             for cl in classes:
                 o = int(rng.integers(1, min(win, n - 1) + 1))
-                _swap_step(ys, jx, jy, local, n, cl, nb, off, s2, o,
+                _swap_step(ys, local, n, cl, nb, off, s2, o,
                            int(rng.integers(2 * o)))
     jx, jy = _relax(ys, jx, jy, n, nb, off, s2, relax_steps, RELAX_STEP)
     return _positions(ys, jx, jy, n)

@@ -39,9 +39,8 @@ def test02_draws_keep_strata_and_count_pixels(tiles):
             pts = ft.film_points(tl, d, w, h)
             pix = np.floor(pts).astype(np.int64)
             real = np.bincount(pix[:, 1] * w + pix[:, 0], minlength=w * h).reshape(h, w)
-            _, _, counts = ft.quadrants(p, d.shift)
+            _, counts = ft.quadrants(p, d.shift)
             assert np.array_equal(ft.pixel_counts(counts, d, tl.side, w, h), real)
-            assert ft.count_range(counts, d, tl.side, w, h) == (real.min(), real.max())
             assert real.sum() == w * h * 16
 
 

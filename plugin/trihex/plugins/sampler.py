@@ -61,9 +61,8 @@ sampler"):
 * **The film position** (the first ``next_2d`` after ``seed()``/``advance()``: Mitsuba's
   camera sample). Film mode: per render seed and pass, either one projective film tile
   repeated over the sample grid, moved by a uniform shift and turned by a random symmetry
-  (``trihex.runtime.film_tiles``; lane l is point l mod spw of the lane's pixel-sized
-  cell), or one exact-count trihex set of W H spw points (``trihex.plugins.film``), sorted
-  by pixel (lane l gets point l). The point is returned relative to the lane's pixel, so
+  (``trihex.runtime.film_tiles``), or one exact-count trihex set of W H spw points
+  (``trihex.plugins.film``); either way lanes follow the pixel each point lies in. The point is returned relative to the lane's pixel, so
   it may lie outside [0, 1)^2 (only a non-box filter splats it where it went). Per-pixel
   mode: point ``permute_kensler(s)`` of a bank set of exactly spp points, chosen and
   toroidally shifted per pixel and dimension.
@@ -416,17 +415,18 @@ def make_sampler_class(mi, dr):
             n, t = self.spw, tiles.side
             d = ft.draw(tiles, [self.base_seed, self._render_seed, self._pass, 0x711E])
             pts = ft.transformed(tiles, d)
-            quad, _, counts = ft.quadrants(pts, d.shift)
+            quad, counts = ft.quadrants(pts, d.shift)
             order = np.argsort(quad, axis=1, kind="stable")          # a cell's quadrants
             pts = np.take_along_axis(pts, order[..., None], axis=1)  # one after the other
             qstart = np.cumsum(counts, axis=1) - counts
             nq = ft.pixel_counts(counts, d, t, w, h).reshape(-1)
             self._film_banks(int(nq.min()), int(nq.max()))
             self.film_source = f"tiles {t}x{t}"
-            start = np.zeros(w * h + 1, np.int64)
-            np.cumsum(nq, out=start[1:])
-            hint = np.searchsorted(start, np.arange(w * h, dtype=np.int64) * n, "right") - 1
+            start = np.zeros(w * h + 1, np.uint32)          # lanes < 2^32: 4 bytes a pixel
+            np.cumsum(nq, dtype=np.uint32, out=start[1:])
             del nq
+            hint = np.searchsorted(start, np.arange(w * h, dtype=np.uint32) * np.uint32(n),
+                                   "right") - 1
             p32 = pts.astype(np.uint32)
             # aligned copies: Dr.Jit reads numpy in place, and the alignment enters the kernel
             words = jit_array(mi.UInt32, (p32[..., 0] | (p32[..., 1] << 16)).reshape(-1),

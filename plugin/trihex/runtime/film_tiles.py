@@ -47,11 +47,6 @@ class Tiles:
     def count(self) -> int:
         return len(self.points)
 
-    def words(self) -> np.ndarray:
-        """(tiles * T * T * n,) uint32: x | y << 16 of every point, cells row-major."""
-        p = self.points.astype(np.uint32)
-        return np.ascontiguousarray((p[..., 0] | (p[..., 1] << 16)).reshape(-1))
-
 
 @functools.lru_cache(maxsize=4)
 def load_film_tiles(path: str | None = None) -> dict[int, Tiles]:
@@ -109,22 +104,16 @@ def transformed(tiles: Tiles, d: Draw) -> np.ndarray:
     return np.ascontiguousarray(p.reshape(t * t, tiles.n, 2))
 
 
-def quadrants(points: np.ndarray, shift: tuple[float, float]) -> tuple[np.ndarray, np.ndarray,
-                                                                        np.ndarray]:
+def quadrants(points: np.ndarray, shift: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """For (cells, n, 2) uint16 points moved by ``shift``: the quadrant of every point (bit
-    0: it lies in the next pixel column, bit 1: the next row), its rank among its cell's
-    points of that quadrant, and the (cells, 4) counts of every cell's quadrants."""
+    0: it lies in the next pixel column, bit 1: the next row) and the (cells, 4) counts of
+    every cell's quadrants."""
     thr = (1.0 - np.asarray(shift, np.float64)) * 65536.0 - 0.5
     quad = (points[..., 0] >= thr[0]).astype(np.int64) + 2 * (points[..., 1] >= thr[1])
-    cells, n = quad.shape
+    cells = quad.shape[0]
     key = np.arange(cells)[:, None] * 4 + quad                   # (cell, quadrant)
-    order = np.argsort(key, axis=None, kind="stable")
-    flat = key.reshape(-1)[order]
-    first = np.searchsorted(flat, flat, side="left")
-    rank = np.empty(cells * n, np.int64)
-    rank[order] = np.arange(cells * n) - first
     counts = np.bincount(key.reshape(-1), minlength=cells * 4).reshape(cells, 4)
-    return quad, rank.reshape(cells, n), counts
+    return quad, counts
 
 
 def tile_cell(i: np.ndarray, j: np.ndarray, d: Draw, side: int) -> np.ndarray:
@@ -132,26 +121,20 @@ def tile_cell(i: np.ndarray, j: np.ndarray, d: Draw, side: int) -> np.ndarray:
     return ((j + d.offset[1]) % side) * side + (i + d.offset[0]) % side
 
 
-def pixel_counts(counts: np.ndarray, d: Draw, side: int, width: int, height: int,
-                 xs: np.ndarray | None = None, ys: np.ndarray | None = None) -> np.ndarray:
-    """(H, W) points in every pixel (or in pixels ``ys`` x ``xs``): pixel (x, y) holds
-    quadrant 3 of cell (x-1, y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y), around
-    the film."""
-    xs = np.arange(width) if xs is None else xs
-    ys = np.arange(height) if ys is None else ys
-    y, x = np.meshgrid(ys, xs, indexing="ij")
-    xl, yu = (x - 1) % width, (y - 1) % height
-    return (counts[tile_cell(xl, yu, d, side), 3] + counts[tile_cell(x, yu, d, side), 2]
-            + counts[tile_cell(xl, y, d, side), 1] + counts[tile_cell(x, y, d, side), 0])
-
-
-def count_range(counts: np.ndarray, d: Draw, side: int, width: int, height: int
-                ) -> tuple[int, int]:
-    """The least and largest pixel count over the film, from the pixels 0 .. T of each axis
-    (pixel 0 reads the film's last cell; pixels 1 .. T every residue of the tile)."""
-    c = pixel_counts(counts, d, side, width, height, np.arange(min(width, side + 1)),
-                     np.arange(min(height, side + 1)))
-    return int(c.min()), int(c.max())
+def pixel_counts(counts: np.ndarray, d: Draw, side: int, width: int, height: int
+                 ) -> np.ndarray:
+    """(H, W) int32 points in every pixel: pixel (x, y) holds quadrant 3 of cell (x-1,
+    y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y), around the film. Built from the
+    tile's rows and columns (4 bytes a pixel a term, no per-pixel index arrays)."""
+    c = counts.astype(np.int32).reshape(side, side, 4)          # [tile row, column, q]
+    x, y = np.arange(width), np.arange(height)
+    col, col_l = (x + d.offset[0]) % side, ((x - 1) % width + d.offset[0]) % side
+    row, row_u = (y + d.offset[1]) % side, ((y - 1) % height + d.offset[1]) % side
+    out = c[row_u][:, col_l, 3]
+    out += c[row_u][:, col, 2]
+    out += c[row][:, col_l, 1]
+    out += c[row][:, col, 0]
+    return out
 
 
 def film_points(tiles: Tiles, d: Draw, width: int, height: int,
