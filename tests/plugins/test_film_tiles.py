@@ -6,6 +6,7 @@ import pytest
 
 from helpers import llvm_only
 from trihex.runtime import film_tiles as ft
+from trihex.runtime.cmj import shift_grid
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +77,9 @@ def _sampler(mi, w, h, spp, **props):
 def test04_lanes_get_the_tile(llvm, tiles, w, h, spp):
     """The lanes' film positions are the host twin's points (each within the jitter of the
     1/65536 step of a distinct one), in the order of the pixel each lies in; the later
-    dimensions are keyed by that pixel: its lanes' ranks are 0 .. n_q - 1, and next_1d hits
-    each 1/n_q stratum of the pixel once."""
+    dimensions are keyed by that pixel: its lanes' ranks are 0 .. n_q - 1, next_1d hits
+    each 1/n_q stratum of the pixel once, and a later next_2d each stratum of both
+    projections once and, where n_q has a CMJ grid m x k, each of its cells once."""
     from scipy.spatial import cKDTree
     mi = llvm
     s = _sampler(mi, w, h, spp, seed=5)
@@ -98,11 +100,23 @@ def test04_lanes_get_the_tile(llvm, tiles, w, h, spp):
     assert np.array_equal(q[inside], (pix[:, 1] * w + pix[:, 0])[inside])
     assert np.all(np.diff(q) >= 0)                          # lanes in pixel order
     u = np.array(s.next_1d())
+    v = np.array(s.next_2d(), dtype=np.float64).T
+    grids = 0
     for pixel in range(w * h):
         m = q == pixel
-        assert np.all(n[m] == m.sum())
-        assert sorted(r[m]) == list(range(m.sum()))
-        assert sorted(np.floor(u[m] * n[m]).astype(int)) == list(range(m.sum()))
+        k = int(m.sum())
+        assert np.all(n[m] == k)
+        assert sorted(r[m]) == list(range(k))
+        assert sorted(np.floor(u[m] * k).astype(int)) == list(range(k))
+        for c in range(2):
+            assert sorted(np.floor(v[m, c] * k).astype(int)) == list(range(k))
+        if k == 0:
+            continue
+        cols, rows = shift_grid(k)
+        cells = np.floor(v[m, 0] * cols) + cols * np.floor(v[m, 1] * rows)
+        assert sorted(cells.astype(int)) == list(range(k)), (pixel, k, cols, rows)
+        grids += cols > 1
+    assert grids > 0 or spp < 4
 
 
 @llvm_only

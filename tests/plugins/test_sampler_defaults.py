@@ -9,7 +9,8 @@ mi = pytest.importorskip("mitsuba")
 
 from helpers import llvm_only  # noqa: E402
 from trihex.plugins.registry import PluginError  # noqa: E402
-from trihex.runtime.cmj import cmj_grid, cmj_points, strata_bank  # noqa: E402
+from trihex.runtime.cmj import (cmj_grid, cmj_points, kensler_permute,  # noqa: E402
+                                shift_grid, strata_bank)
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -153,27 +154,62 @@ def test08_cmj_sets_of_any_size():
                               np.broadcast_to(np.arange(n, dtype=np.float32)[:, None], (5, n, 2)))
 
 
+def test08b_strata_bank_sets_keep_their_grid():
+    """Sizes with a CMJ grid get CMJ sets (one point per grid cell), with Kensler's
+    permutations: every set's x sub-strata, by row, are a cyclic shift of one of the hash's
+    permutations of the rows; the others a latinized set shifted in x only (grid (1, n))."""
+    for n in (16, 18, 64):
+        cols, rows = shift_grid(n)
+        assert (cols, rows) == cmj_grid(n)
+        keys = np.arange(4096, dtype=np.uint64) * 0x9E3779B9 % (1 << 32)
+        hashed = {tuple((p - p[0]) % rows)
+                  for p in kensler_permute(np.arange(rows)[None], rows, keys[:, None])}
+        for s in strata_bank(n, 8, 1):
+            cells = (s[:, 0] // rows) * rows + s[:, 1] // cols
+            assert len(set(cells)) == n
+            sub = np.zeros(rows, np.int64)
+            sub[(s[:, 1] // cols).astype(int)] = s[:, 0] % rows      # x sub-stratum of row j
+            assert tuple((sub - sub[0]) % rows) in hashed, n
+    for n in (7, 13, 17, 65):
+        assert shift_grid(n) == (1, n)
+
+
+@llvm_only
+def test08c_kensler_permute_is_mitsubas(llvm):
+    """The bank's host permutation is Mitsuba's permute_kensler, bit for bit."""
+    rng = np.random.default_rng(1)
+    for n in (1, 3, 4, 7, 16, 100, 1000):
+        i = rng.integers(0, n, 2000).astype(np.uint32)
+        key = rng.integers(0, 1 << 32, 2000, dtype=np.uint64).astype(np.uint32)
+        want = np.array(llvm.permute_kensler(llvm.UInt32(i), n, llvm.UInt32(key)))
+        assert np.array_equal(kensler_permute(i, n, key), want), n
+
+
 @llvm_only
 def test09_film_mode_passes_match_one_pass_statistically(llvm):
     """samples_per_pass = 4 of 16 spp (four film sets) against one pass: the image means
-    agree within their noise and the MSE against a reference is alike."""
+    agree within their noise, and the MSE against a reference is that of the mean of four
+    independent 4-spp renders (what four passes are)."""
     level = mi.log_level()
     mi.set_log_level(mi.LogLevel.Error)                 # 'samples_per_pass' is deprecated
     try:
         ref_d = _scene(spp=256, res=16)
         ref_d["sensor"]["sampler"] = {"type": "independent", "sample_count": 256}
         ref = np.array(mi.render(mi.load_dict(ref_d), seed=9))
-        one, four = [], []
+        one, four, quarters = [], [], []
+        scene4 = mi.load_dict(_scene(spp=4, res=16))
         for seed in range(4):
             one.append(np.array(mi.render(mi.load_dict(_scene(spp=16, res=16)), seed=seed)))
             d = _scene(spp=16, res=16)
             d["integrator"]["samples_per_pass"] = 4
             four.append(np.array(mi.render(mi.load_dict(d), seed=seed)))
+            quarters.append(np.mean([np.array(mi.render(scene4, seed=100 + 4 * seed + k))
+                                     for k in range(4)], axis=0))
     finally:
         mi.set_log_level(level)
-    one, four = np.array(one), np.array(four)
-    mse1, mse4 = ((one - ref) ** 2).mean(), ((four - ref) ** 2).mean()
-    assert 0.6 < mse4 / mse1 < 1.7, (mse1, mse4)
+    one, four, quarters = np.array(one), np.array(four), np.array(quarters)
+    mse4, mse_q = ((four - ref) ** 2).mean(), ((quarters - ref) ** 2).mean()
+    assert 0.6 < mse4 / mse_q < 1.7, (mse_q, mse4)
     sigma = np.sqrt(((one - ref) ** 2).mean() / one[0].size * 2)
     assert abs(one.mean() - four.mean()) < 5 * sigma
 

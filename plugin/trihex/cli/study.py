@@ -23,7 +23,7 @@ def add_study(sub) -> None:
     studies = p.add_subparsers(dest="study", metavar="STUDY", required=True,
                                parser_class=type(p))
     for add in (_add_uniform, _add_integration, _add_adaptive, _add_pixel, _add_pixelsets,
-                _add_envmap, _add_lightsets, _add_targets):
+                _add_stratasets, _add_envmap, _add_lightsets, _add_targets):
         q = add(studies)
         q.add_argument("--out", default=_OUT, help=f"output directory (default {_OUT})")
         q.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -389,6 +389,39 @@ def _run_pixelsets(args) -> None:
                                       for m in METHODS))
     print(f"step-edge MSE of a pixel's set (ratio to multijitter); wrote {out / 'pixelsets.csv'}, "
           f"{out / 'pixelsets.png'}")
+
+
+# ------------------------------------------------------------------------ strata sets
+def _add_stratasets(studies):
+    q = studies.add_parser("stratasets", help="film mode's later-dimension sets alone "
+                           "(no render)",
+                           description="MSE of film mode's later-dimension sets of each "
+                           "pixel count n on smooth bumps and step edges, over independent "
+                           "points and over Mitsuba's multijitter; with the constructions the "
+                           "bank did not keep.")
+    q.add_argument("--sizes", type=int_list, default=None,
+                   help="set sizes n (default: 13-19, 60-68, 251-261, the counts around "
+                   "16, 64 and 256 spp)")
+    q.add_argument("--sets", type=positive_int, default=2000,
+                   help="sets per method and size (default 2000)")
+    q.set_defaults(func=_run_stratasets)
+    return q
+
+
+def _run_stratasets(args) -> None:
+    from trihex.studies.stratasets import SIZES, stratasets_study
+    sizes = tuple(args.sizes) if args.sizes else SIZES
+    if max(sizes) * args.sets > 1 << 24:
+        raise TrihexError("--sizes x --sets is over 2^24 points a method; lower --sets")
+    out = output_dir(args.out)
+    rows = stratasets_study(out, sizes=sizes, sets=args.sets, progress=not args.quiet)
+    print(f"{'n':>4} {'method':>12} {'smooth/iid':>11} {'edge/iid':>9} {'smooth/mj':>10} "
+          f"{'edge/mj':>8}")
+    for r in rows:
+        print(f"{r['n']:>4} {r['method']:>12} {r['smooth_vs_iid']:>11.4f} "
+              f"{r['edge_vs_iid']:>9.4f} {r['smooth_vs_multijitter']:>10.3f} "
+              f"{r['edge_vs_multijitter']:>8.3f}")
+    print(f"wrote {out / 'stratasets.csv'}, {out / 'stratasets.png'}")
 
 
 # ------------------------------------------------------------------------- light sets

@@ -62,14 +62,16 @@ sampler"):
   camera sample). Film mode: per render seed and pass, either one projective film tile
   repeated over the sample grid, moved by a uniform shift and turned by a random symmetry
   (``trihex.runtime.film_tiles``), or one exact-count trihex set of W H spw points
-  (``trihex.plugins.film``); either way lanes follow the pixel each point lies in. The point is returned relative to the lane's pixel, so
-  it may lie outside [0, 1)^2 (only a non-box filter splats it where it went). Per-pixel
+  (``trihex.plugins.film``); either way lanes follow the pixel each point lies in. The
+  point is returned relative to the lane's pixel, so it may lie outside [0, 1)^2 (only a
+  non-box filter splats it where it went). Per-pixel
   mode: point ``permute_kensler(s)`` of a bank set of exactly spp points, chosen and
   toroidally shifted per pixel and dimension.
 * **The later dimensions** are drawn per pixel: in film mode per the pixel that the film
   point lies in, for that pixel's count n_q. ``dims='cmj'``: correlated multi-jittered sets
-  (Kensler's formula per pixel; in film mode a bank of exactly-n_q-point strata, shifted
-  cyclically and jittered); ``dims='trihex'``: trihex bank sets. ``next_1d`` is a permuted
+  (Kensler's formula per pixel; in film mode a bank of exactly-n_q-point CMJ sets with
+  Kensler's permutations, ``trihex.runtime.cmj``, whose points and sub-strata are shifted
+  cyclically, jittered); ``dims='trihex'``: trihex bank sets. ``next_1d`` is a permuted
   stratified set. Every sample is exactly uniform, so estimators are unbiased.
 * **Passes** (JIT variants). Lane l is pixel l // spw, spw = wavefront / (W H) with the
   film found from the sensor among the calling frames (or ``film_width``/``film_height``);
@@ -93,7 +95,8 @@ import weakref
 from trihex.memory import trim_heap
 from trihex.runtime.bank import (MAX_BANK_POINTS, film_count_range, film_sets, point_bank,
                                  power_of_two_sets)
-from trihex.runtime.cmj import cmj_grid, strata_bank
+from trihex.runtime.cmj import BANK_SETS as CMJ_BANK_SETS
+from trihex.runtime.cmj import cmj_grid, shift_grid, strata_bank
 from trihex.plugins.filmsize import find_sensor_film
 from trihex.plugins.registry import (PluginError, check_properties,
                                      prop_int, prop_str)
@@ -175,6 +178,12 @@ def make_sampler_class(mi, dr):
     jit = dr.is_jit_v(mi.Float)
     to_unit = 2.0 ** -24
 
+    def _cyclic(v, period, bits):
+        """(v + floor(period u)) mod period for an integer-valued Float v < period, u the top
+        24 bits of the UInt32 ``bits``: a uniform cyclic shift (exact below 2^24)."""
+        v = v + dr.floor(period * (mi.Float(bits >> 8) * to_unit))
+        return dr.select(v >= period, v - period, v)
+
     class TrihexSampler(mi.Sampler):
         """Trihex blue-noise point sets per pixel and dimension (see module docs)."""
 
@@ -218,7 +227,7 @@ def make_sampler_class(mi, dr):
             self._render_seed = 0
             self._fs = None                  # the FilmSet (host metadata)
             self.fl_offset = self.fl_q = self.fl_r = self.fl_n = self.fl_boff = None
-            self.fbank = self.fperm = self.fbank_off = None   # banks of the counts in use
+            self.fbank = self.fperm = self.fbank_off = self.fgrid = None  # banks in use
             self.fbank_mask = self._opaque(0)
             self._fbank_key = None
             self.points = None               # (pixel, rank, count) of caller-placed lanes
@@ -534,8 +543,8 @@ def make_sampler_class(mi, dr):
             self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
 
         def _film_banks(self, lo: int, hi: int) -> None:
-            """Banks of ``film_sets(sets)`` sets of every size lo..hi (the pixel counts of a
-            film set), flat, with the offset of each size's bank. The range is at least
+            """Banks of every size lo..hi (the pixel counts of a film set), ``BANK_SETS`` CMJ
+            sets each (``dims='cmj'``) or ``film_sets(sets)`` trihex sets, flat, with the offset of each size's bank. The range is at least
             ``film_count_range(spw)``, which holds the counts of nearly every film set, so
             that renders of one configuration keep one bank (built at the first render); a
             film set past it adds only the sizes it lacks. Shared by the process's samplers
@@ -545,7 +554,8 @@ def make_sampler_class(mi, dr):
                 return
             a, b = film_count_range(self.spw)
             lo, hi = max(1, min(lo, a)), min(MAX_SAMPLE_COUNT, max(hi, b))
-            sets = film_sets(self.requested_sets, hi)
+            sets = (power_of_two_sets(CMJ_BANK_SETS, hi, MAX_BANK_POINTS) if self.dims == "cmj"
+                    else film_sets(self.requested_sets, hi))
             cfg = (mi.variant(), sets, self.dims) + self._bank_key
             if _FILM_BANKS.get("cfg") != cfg:
                 _FILM_BANKS.clear()                   # one configuration at a time
@@ -562,11 +572,13 @@ def make_sampler_class(mi, dr):
                 offs = np.zeros(hi + 1, np.uint32)              # in points (x, y pairs)
                 offs[lo:] = np.cumsum([0] + [sets * n for n in range(lo, hi)])
                 span = range(lo, hi + 1)
+                grid = np.ones((hi + 1, 2), np.float32)         # (columns, rows) by size
+                grid[lo:] = [shift_grid(n) for n in span]
                 _FILM_BANKS["flat"] = {(lo, hi): (
                     mi.Float(np.concatenate([sizes[n][0] for n in span])),
                     mi.UInt32(np.concatenate([sizes[n][1] for n in span])),
-                    mi.UInt32(offs))}
-            self.fbank, self.fperm, self.fbank_off = _FILM_BANKS["flat"][(lo, hi)]
+                    mi.UInt32(offs), mi.Float(grid.ravel()))}
+            self.fbank, self.fperm, self.fbank_off, self.fgrid = _FILM_BANKS["flat"][(lo, hi)]
             self.fbank_mask = self._opaque(sets - 1)
             self._fbank_key = (lo, hi) + self._bank_key
 
@@ -701,15 +713,21 @@ def make_sampler_class(mi, dr):
             film_dim = self._calls == 0
             self._calls += 1
             h0, h1, r, n, q, d = self._film_lane()
-            g0, g1 = mi.sample_tea_32(h1, h0)
-            at = self.fl_boff + (h0 & self.fbank_mask) * n + r     # the set's point r
+            g0, g1 = mi.sample_tea_32(h1, h0)                     # the jitters' keys
+            s0, s1 = mi.sample_tea_32(h0, h1 + 0x2545F491)        # the shifts
+            nf = mi.Float(n)
+            k = mi.UInt32(_cyclic(mi.Float(r), nf, s0))           # the set's point r + c
+            at = self.fl_boff + (h0 & self.fbank_mask) * n + k
             b = dr.gather(mi.Point2f, self.fbank, at, active)
-            if self.dims == "cmj":      # strata, shifted cyclically, jittered (runtime.cmj)
-                nf = mi.Float(n)          # shifts floor(n u): no integer division
-                x = b.x + dr.floor(nf * (mi.Float(g0 >> 8) * to_unit))
-                y = b.y + dr.floor(nf * (mi.Float(g1 >> 8) * to_unit))
-                x = (dr.select(x >= nf, x - nf, x) + mi.sample_tea_float32(g0, r)) / nf
-                y = (dr.select(y >= nf, y - nf, y) + mi.sample_tea_float32(g1, r)) / nf
+            if self.dims == "cmj":      # sub-strata shifted (keeps the CMJ), jittered
+                grid = dr.gather(mi.Point2f, self.fgrid, n)       # (columns, rows)
+                col = dr.floor(b.x / grid.y)                      # x = column * rows + sub
+                row = dr.floor(b.y / grid.x)                      # y = row * columns + sub
+                s2 = mi.sample_tea_32(h1 ^ 0x68E31DA4, h0)[0]
+                x = col * grid.y + _cyclic(b.x - col * grid.y, grid.y, s1)
+                y = row * grid.x + _cyclic(b.y - row * grid.x, grid.x, s2)
+                x = (x + mi.sample_tea_float32(g0, r)) / nf
+                y = (y + mi.sample_tea_float32(g1, r)) / nf
                 point = mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
             else:
                 x = b.x + mi.Float(g0 >> 8) * to_unit
@@ -727,8 +745,9 @@ def make_sampler_class(mi, dr):
             h0, h1, r, n = self._film_lane()[:4]
             j = dr.gather(mi.UInt32, self.fperm, self.fl_boff + (h0 & self.fbank_mask) * n + r,
                           active)                                   # stratum of rank r
+            j = _cyclic(mi.Float(j), mi.Float(n), h1)        # a uniform shift: exactly uniform
             jitter = mi.sample_tea_float32(h0, r + 0x51ED27)
-            return dr.minimum((mi.Float(j) + jitter) / mi.Float(n), _BELOW_ONE)
+            return dr.minimum((j + jitter) / mi.Float(n), _BELOW_ONE)
 
         # -- copies --------------------------------------------------------------------
         def _props(self) -> "mi.Properties":
@@ -769,7 +788,7 @@ def make_sampler_class(mi, dr):
                 c.layout = self.layout
                 for name in ("film_active", "film_note", "_calls", "_pass", "_render_seed",
                              "_fs", "fl_offset", "fl_q", "fl_r", "fl_n", "fl_boff",
-                             "fbank", "fperm", "fbank_off", "fbank_mask", "_fbank_key",
+                             "fbank", "fperm", "fbank_off", "fgrid", "fbank_mask", "_fbank_key",
                              "points", "film_source"):
                     setattr(c, name, getattr(self, name))
             return c
@@ -800,6 +819,7 @@ def make_sampler_class(mi, dr):
 
 
 _BELOW_ONE = float(np.float32(1.0) - np.float32(2.0 ** -24))
+
 #: Film-mode banks of the process, of one configuration (variant, sets, bank key): "cfg",
 #: "sizes" (size -> flat (sets * size * 2) bank) and "flat" ((lo, hi) -> the JIT arrays).
 _FILM_BANKS: dict = {}
