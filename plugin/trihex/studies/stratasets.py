@@ -34,9 +34,9 @@ import numpy as np  # noqa: E402
 from scipy.special import erf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from trihex.runtime.bank import film_sets  # noqa: E402
-from trihex.runtime.cmj import (MAX_ASPECT, _grid_points, cmj_grid,  # noqa: E402
-                                shift_grid, strata_bank)
+from trihex.runtime.bank import MAX_BANK_POINTS, power_of_two_sets  # noqa: E402
+from trihex.runtime.cmj import (BANK_SETS, MAX_ASPECT, _grid_points,  # noqa: E402
+                                cmj_grid, shift_grid, strata_bank)
 from trihex.studies import render as rd  # noqa: E402
 from trihex.studies.pixelsets import sampler_sets  # noqa: E402
 
@@ -46,8 +46,6 @@ BASELINE = "multijitter"
 SIZES = tuple(range(13, 20)) + tuple(range(60, 69)) + tuple(range(251, 262))
 INTEGRANDS = 32
 BUMP_WIDTH = 0.1
-#: Sampler default: the bank of ``sets=256`` has a quarter of that per size.
-BANK_SETS = film_sets(256, max(SIZES))
 #: Weight exponent of the lattice criterion: alias k weighs |k|^-ALIAS_POWER.
 ALIAS_POWER = 6
 #: Reach of the criterion's sum in the reduced basis of the aliases (|a|, |b| <= it).
@@ -158,7 +156,7 @@ def method_sets(mi, method: str, n: int, sets: int, seed: int) -> np.ndarray | N
             mi.set_log_level(level)
         return sampler_sets(mi, "multijitter", n, sets, seed) if kept == n else None
     if method == "bank":
-        bank = strata_bank(n, BANK_SETS, 0)
+        bank = strata_bank(n, power_of_two_sets(BANK_SETS, n, MAX_BANK_POINTS), 0)
         return shifted(bank[rng.integers(len(bank), size=sets)], n, rng)
     if method == "lattice":
         return shifted(lattice_strata(n, sets, rng), n, rng, grid=(1, n))
