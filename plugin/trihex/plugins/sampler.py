@@ -713,19 +713,17 @@ def make_sampler_class(mi, dr):
             film_dim = self._calls == 0
             self._calls += 1
             h0, h1, r, n, q, d = self._film_lane()
-            g0, g1 = mi.sample_tea_32(h1, h0)                     # the jitters' keys
-            s0, s1 = mi.sample_tea_32(h0, h1 + 0x2545F491)        # the shifts
+            g0, g1 = mi.sample_tea_32(h1, h0)    # shifts (top bits) and the jitters' keys
             nf = mi.Float(n)
-            k = mi.UInt32(_cyclic(mi.Float(r), nf, s0))           # the set's point r + c
+            k = mi.UInt32(_cyclic(mi.Float(r), nf, h1))           # the set's point r + c
             at = self.fl_boff + (h0 & self.fbank_mask) * n + k
             b = dr.gather(mi.Point2f, self.fbank, at, active)
             if self.dims == "cmj":      # sub-strata shifted (keeps the CMJ), jittered
                 grid = dr.gather(mi.Point2f, self.fgrid, n)       # (columns, rows)
                 col = dr.floor(b.x / grid.y)                      # x = column * rows + sub
                 row = dr.floor(b.y / grid.x)                      # y = row * columns + sub
-                s2 = mi.sample_tea_32(h1 ^ 0x68E31DA4, h0)[0]
-                x = col * grid.y + _cyclic(b.x - col * grid.y, grid.y, s1)
-                y = row * grid.x + _cyclic(b.y - row * grid.x, grid.x, s2)
+                x = col * grid.y + _cyclic(b.x - col * grid.y, grid.y, g0)
+                y = row * grid.x + _cyclic(b.y - row * grid.x, grid.x, g1)
                 x = (x + mi.sample_tea_float32(g0, r)) / nf
                 y = (y + mi.sample_tea_float32(g1, r)) / nf
                 point = mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))

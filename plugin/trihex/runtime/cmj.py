@@ -33,8 +33,8 @@ import numpy as np
 MAX_ASPECT = 2
 #: Sets per size in film mode's banks: the bank's sets sample Kensler's family of
 #: permutations, and with 64 of them the variance on smooth integrands missed
-#: multijitter's by 1.9 % at n = 64 (1.000 with 1024; docs/results.md).
-BANK_SETS = 1024
+#: multijitter's by 1.9 % at n = 64 (0.994 with 256, 1.001 with 1024; docs/results.md).
+BANK_SETS = 256
 
 
 def cmj_grid(n: int) -> tuple[int, int]:
