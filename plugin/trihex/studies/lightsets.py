@@ -14,7 +14,6 @@ there every method samples the sphere uniformly.
 """
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import matplotlib
@@ -24,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from trihex.fileio import save_csv  # noqa: E402
 from trihex.runtime.density import LUMINANCE  # noqa: E402
 from trihex.studies import render as rd  # noqa: E402
 from trihex.studies.envmap import MAPS, map_path  # noqa: E402
@@ -126,10 +126,7 @@ def lightset_study(out: Path, maps=("constant",) + MAPS, spps=(4, 16, 64, 256),
                              "rel_mse": float(((est - truth) ** 2).sum() / n_sets / norm)})
                 bar.update()
     bar.close()
-    with open(out / "lightsets.csv", "w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=list(rows[0]))
-        wr.writeheader()
-        wr.writerows(rows)
+    save_csv(out / "lightsets.csv", list(rows[0]), [list(r.values()) for r in rows])
     _chart(rows, list(paths), out / "lightsets.png")
     return rows
 

@@ -14,7 +14,6 @@ per pixel as the sampler shifts them.
 """
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import matplotlib
@@ -24,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from trihex.fileio import save_csv  # noqa: E402
 from trihex.studies import render as rd  # noqa: E402
 from trihex.studies.pixel import COLORS  # noqa: E402
 from trihex.studies.points import random_edges  # noqa: E402
@@ -90,10 +90,7 @@ def pixelset_study(out: Path, spps=(4, 16, 64, 256), sets: int = 1024, edges: in
     base = {r["spp"]: r["mse"] for r in rows if r["method"] == BASELINE}
     for r in rows:
         r["vs_multijitter"] = r["mse"] / base[r["spp"]] if r["spp"] in base else float("nan")
-    with open(out / "pixelsets.csv", "w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=list(rows[0]))
-        wr.writeheader()
-        wr.writerows(rows)
+    save_csv(out / "pixelsets.csv", list(rows[0]), [list(r.values()) for r in rows])
     _chart(rows, out / "pixelsets.png")
     return rows
 

@@ -22,7 +22,6 @@ Methods (each a set of exactly n points):
 """
 from __future__ import annotations
 
-import csv
 import functools
 from pathlib import Path
 
@@ -37,6 +36,7 @@ from tqdm import tqdm  # noqa: E402
 from trihex.runtime.bank import MAX_BANK_POINTS, power_of_two_sets  # noqa: E402
 from trihex.runtime.cmj import (BANK_SETS, MAX_ASPECT, _grid_points,  # noqa: E402
                                 cmj_grid, shift_grid, strata_bank)
+from trihex.fileio import save_csv  # noqa: E402
 from trihex.studies import render as rd  # noqa: E402
 from trihex.studies.pixelsets import sampler_sets  # noqa: E402
 
@@ -192,10 +192,7 @@ def stratasets_study(out: Path, sizes=SIZES, sets: int = 2000, seed: int = 0,
                          "smooth_vs_multijitter": mse[0] / base[0],
                          "edge_vs_multijitter": mse[1] / base[1]})
     bar.close()
-    with open(out / "stratasets.csv", "w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=list(rows[0]))
-        wr.writeheader()
-        wr.writerows(rows)
+    save_csv(out / "stratasets.csv", list(rows[0]), [list(r.values()) for r in rows])
     _chart(rows, out / "stratasets.png")
     return rows
 
