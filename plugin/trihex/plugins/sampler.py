@@ -180,7 +180,7 @@ def make_sampler_class(mi, dr):
 
     def _cyclic(v, period, bits):
         """(v + floor(period u)) mod period for an integer-valued Float v < period, u the top
-        24 bits of the UInt32 ``bits``: a uniform cyclic shift (exact below 2^24)."""
+        24 bits of the UInt32 ``bits``: a cyclic shift, uniform to within period / 2^24."""
         v = v + dr.floor(period * (mi.Float(bits >> 8) * to_unit))
         return dr.select(v >= period, v - period, v)
 
@@ -544,7 +544,8 @@ def make_sampler_class(mi, dr):
 
         def _film_banks(self, lo: int, hi: int) -> None:
             """Banks of every size lo..hi (the pixel counts of a film set), ``BANK_SETS`` CMJ
-            sets each (``dims='cmj'``) or ``film_sets(sets)`` trihex sets, flat, with the offset of each size's bank. The range is at least
+            sets each (``dims='cmj'``) or ``film_sets(sets)`` trihex sets, flat, with the
+            offset of each size's bank and its grid (``shift_grid``). The range is at least
             ``film_count_range(spw)``, which holds the counts of nearly every film set, so
             that renders of one configuration keep one bank (built at the first render); a
             film set past it adds only the sizes it lacks. Shared by the process's samplers

@@ -6,7 +6,7 @@ points as integer strata, every set one point per 1/n stratum of each projection
 sampler randomizes a set per pixel and dimension by three uniform cyclic shifts, of the
 point that each rank reads and of the x and y sub-strata inside the grid of ``shift_grid``,
 and a fresh jitter (``trihex.plugins.sampler``): the set keeps its structure, and every
-point is exactly uniform.
+point is uniform (to the shifts' 24 bits: within n / 2^24).
 
 * n with a square-ish factorization m x k (k <= 2 m, ``cmj_grid``): correlated
   multi-jittered sets (Kensler 2013) with Kensler's hashed permutations, as Mitsuba's
