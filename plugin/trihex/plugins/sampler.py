@@ -444,9 +444,7 @@ def make_sampler_class(mi, dr):
                             np.uint32)
             start, hint = jit_array(mi.UInt32, start, np.uint32), jit_array(mi.UInt32, hint,
                                                                             np.uint32)
-            # the tile column of every film column, the tile row (times T) of every row
-            cols = jit_array(mi.UInt32, (np.arange(w) + d.offset[0]) % t, np.uint32)
-            rows = jit_array(mi.UInt32, t * ((np.arange(h) + d.offset[1]) % t), np.uint32)
+            ox, oy = self._opaque(d.offset[0]), self._opaque(d.offset[1])
             idx = dr.arange(mi.UInt32, w * h * n)
             q, a, b = self._lane_pixels(idx, start, hint)
             r = idx - a
@@ -456,8 +454,8 @@ def make_sampler_class(mi, dr):
             xl = dr.select(px == 0, fw - 1, px - 1)                 # around the film
             yu = dr.select(py == 0, fh - 1, py - 1)
 
-            def tile_cell(i, j):
-                return dr.gather(mi.UInt32, rows, j) + dr.gather(mi.UInt32, cols, i)
+            def tile_cell(i, j):                   # T a constant: no division in the kernel
+                return ((j + oy) % t) * t + (i + ox) % t
 
             c3 = dr.gather(mi.UInt32, cnt, tile_cell(xl, yu) * 8 + 3)
             c2 = dr.gather(mi.UInt32, cnt, tile_cell(px, yu) * 8 + 2)
