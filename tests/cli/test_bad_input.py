@@ -148,6 +148,10 @@ CASES = [
      "comma-separated positive integers"),
     (["study", "pixelsets", "--sets", "100000", "--edges", "100000", "--out", "{o}/p"],
      "over 2^31 point-edge tests"),
+    (["study", "stratasets", "--sizes", "16,0", "--out", "{o}/s"],
+     "comma-separated positive integers"),
+    (["study", "stratasets", "--sizes", "100000", "--out", "{o}/s"],
+     "over 2^24 points a method"),
     (["bench", "--backend", "metal"], "invalid choice: 'metal'"),
     (["study", "targets", "--tables", "nosuch", "--out", "{o}/t"], NAMES),
     (["study", "targets", "--tables", "blue", "--out", "{o}/t"], "has no target curve"),
@@ -266,7 +270,8 @@ def test02_enough_cases_over_every_command():
     covered = {_command(argv) for argv, _ in CASES}
     assert len(CASES) >= 25
     assert {"render", "sample", "centroids", "spectrum", "fig2", "bench", "study uniform",
-            "study integration", "study pixel", "study pixelsets", "study envmap", "study lightsets",
+            "study integration", "study pixel", "study pixelsets", "study stratasets",
+            "study envmap", "study lightsets",
             "study targets", "build tiling", "build lut", "build repair", "build banks"} <= covered
 
 
