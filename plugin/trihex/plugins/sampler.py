@@ -654,15 +654,15 @@ def make_sampler_class(mi, dr):
             if jit:
                 sx = mi.permute_kensler(col, m, seed * 0x51633E2D)
                 sy = mi.permute_kensler(row, n, seed * 0x02E5BE93)
-                jx = mi.sample_tea_float32(p, h1 ^ 0xA399D265)
-                jy = mi.sample_tea_float32(p, h1 ^ 0x711AD6A5)
+                j0, j1 = mi.sample_tea_32(p, h1 ^ 0xA399D265)    # both jitters, one hash
+                jx, jy = mi.Float(j0 >> 8) * to_unit, mi.Float(j1 >> 8) * to_unit
                 x = (mi.Float(col) + (mi.Float(sy) + jx) * (1.0 / n)) * (1.0 / m)
                 y = (mi.Float(row) + (mi.Float(sx) + jy) * (1.0 / m)) * (1.0 / n)
                 return mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
             sx = mi.permute_kensler(col, m, (seed * 0x51633E2D) & 0xFFFFFFFF)
             sy = mi.permute_kensler(row, n, (seed * 0x02E5BE93) & 0xFFFFFFFF)
-            jx = mi.sample_tea_float32(p, h1 ^ 0xA399D265)
-            jy = mi.sample_tea_float32(p, h1 ^ 0x711AD6A5)
+            j0, j1 = mi.sample_tea_32(p, h1 ^ 0xA399D265)
+            jx, jy = (j0 >> 8) * to_unit, (j1 >> 8) * to_unit
             x = (col + (sy + jx) / n) / m
             y = (row + (sx + jy) / m) / n
             return mi.Point2f(min(x, _BELOW_ONE), min(y, _BELOW_ONE))
@@ -712,7 +712,7 @@ def make_sampler_class(mi, dr):
             film_dim = self._calls == 0
             self._calls += 1
             h0, h1, r, n, q, d = self._film_lane()
-            g0, g1 = mi.sample_tea_32(h1, h0)    # shifts (top bits) and the jitters' keys
+            g0, g1 = mi.sample_tea_32(h1, h0)    # a shift (top bits), the jitters' key
             nf = mi.Float(n)
             k = mi.UInt32(_cyclic(mi.Float(r), nf, h1))           # the set's point r + c
             at = self.fl_boff + (h0 & self.fbank_mask) * n + k
@@ -721,10 +721,12 @@ def make_sampler_class(mi, dr):
                 grid = dr.gather(mi.Point2f, self.fgrid, n)       # (columns, rows)
                 col = dr.floor(b.x / grid.y)                      # x = column * rows + sub
                 row = dr.floor(b.y / grid.x)                      # y = row * columns + sub
-                x = col * grid.y + _cyclic(b.x - col * grid.y, grid.y, g0)
-                y = row * grid.x + _cyclic(b.y - row * grid.x, grid.x, g1)
-                x = (x + mi.sample_tea_float32(g0, r)) / nf
-                y = (y + mi.sample_tea_float32(g1, r)) / nf
+                # h0's top 24 bits: the set index takes at most its low 8 (BANK_SETS)
+                x = col * grid.y + _cyclic(b.x - col * grid.y, grid.y, h0)
+                y = row * grid.x + _cyclic(b.y - row * grid.x, grid.x, g0)
+                j0, j1 = mi.sample_tea_32(g1, r)                  # both jitters, one hash
+                x = (x + mi.Float(j0 >> 8) * to_unit) / nf
+                y = (y + mi.Float(j1 >> 8) * to_unit) / nf
                 point = mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
             else:
                 x = b.x + mi.Float(g0 >> 8) * to_unit

@@ -34,6 +34,7 @@ MAX_ASPECT = 2
 #: Sets per size in film mode's banks: the bank's sets sample Kensler's family of
 #: permutations, and with 64 of them the variance on smooth integrands missed
 #: multijitter's by 1.9 % at n = 64 (0.994 with 256, 1.001 with 1024; docs/results.md).
+#: At most 256: the kernel picks the set by a hash's low 8 bits, a shift by its top 24.
 BANK_SETS = 256
 
 
