@@ -744,7 +744,7 @@ def make_sampler_class(mi, dr):
             h0, h1, r, n = self._film_lane()[:4]
             j = dr.gather(mi.UInt32, self.fperm, self.fl_boff + (h0 & self.fbank_mask) * n + r,
                           active)                                   # stratum of rank r
-            j = _cyclic(mi.Float(j), mi.Float(n), h1)        # a uniform shift: exactly uniform
+            j = _cyclic(mi.Float(j), mi.Float(n), h1)        # a uniform shift: every rank uniform
             jitter = mi.sample_tea_float32(h0, r + 0x51ED27)
             return dr.minimum((j + jitter) / mi.Float(n), _BELOW_ONE)
 

@@ -46,12 +46,24 @@ def cmj_grid(n: int) -> tuple[int, int]:
     return m, n // m
 
 
+def has_grid(n: int) -> bool:
+    """Whether n points make CMJ on an exact grid (rows <= MAX_ASPECT columns), else on the
+    near-square grid ``near_square(n)`` with n of its cells."""
+    cols, rows = cmj_grid(n)
+    return rows <= MAX_ASPECT * cols
+
+
+def near_square(n: int) -> tuple[int, int]:
+    """(columns, rows) of the near-square grid with at least n cells."""
+    cols = int(np.sqrt(n))
+    return cols, -(-n // cols)
+
+
 def shift_grid(n: int) -> tuple[int, int]:
     """(columns, rows) of the grid that film mode's shifts keep in a bank set of n points:
     ``cmj_grid(n)`` where the set is CMJ on it, else (1, n), where the same arithmetic is a
     cyclic shift in x."""
-    cols, rows = cmj_grid(n)
-    return (cols, rows) if rows <= MAX_ASPECT * cols else (1, n)
+    return cmj_grid(n) if has_grid(n) else (1, n)
 
 
 def kensler_permute(i: np.ndarray, n: int, key: np.ndarray) -> np.ndarray:
@@ -107,12 +119,10 @@ def cmj_points(n: int, sets: int, rng: np.random.Generator) -> np.ndarray:
     """(sets, n, 2) float64 CMJ sets of exactly n points in [0, 1)^2, each set's points in a
     random order, with uniformly random permutations (see the module docs for sizes
     without a square-ish factorization)."""
-    cols, rows = cmj_grid(n)
-    if rows <= MAX_ASPECT * cols:
-        pts = _grid_points(rng, sets, cols, rows)
+    if has_grid(n):
+        pts = _grid_points(rng, sets, *cmj_grid(n))
     else:
-        cols = int(np.sqrt(n))
-        rows = -(-n // cols)
+        cols, rows = near_square(n)
         full = _grid_points(rng, sets, cols, rows)
         keep = np.argsort(rng.random((sets, cols * rows)), axis=1)[:, :n]
         pts = np.take_along_axis(full, keep[..., None], axis=1)
@@ -124,11 +134,8 @@ def strata_bank(n: int, sets: int, seed: int) -> np.ndarray:
     """(sets, n, 2) float32 integer strata 0 .. n - 1: every set's x strata and its y strata
     are each a permutation of 0 .. n - 1 (its CMJ points latinized by rank; module docs)."""
     rng = np.random.default_rng([int(seed), int(n), 0xC3A1])
-    cols, rows = cmj_grid(n)
-    exact = rows <= MAX_ASPECT * cols
-    if not exact:
-        cols = int(np.sqrt(n))
-        rows = -(-n // cols)
+    exact = has_grid(n)
+    cols, rows = cmj_grid(n) if exact else near_square(n)
     keys = rng.integers(0, 1 << 32, size=(sets, 2), dtype=np.uint64)
     pr = kensler_permute(np.arange(rows)[None], rows, keys[:, :1])       # x sub-strata by row
     pc = kensler_permute(np.arange(cols)[None], cols, keys[:, 1:])       # y sub-strata by column

@@ -34,8 +34,8 @@ from scipy.special import erf  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from trihex.runtime.bank import MAX_BANK_POINTS, power_of_two_sets  # noqa: E402
-from trihex.runtime.cmj import (BANK_SETS, MAX_ASPECT, _grid_points,  # noqa: E402
-                                cmj_grid, shift_grid, strata_bank)
+from trihex.runtime.cmj import (BANK_SETS, _grid_points, cmj_grid,  # noqa: E402
+                                has_grid, shift_grid, strata_bank)
 from trihex.fileio import save_csv  # noqa: E402
 from trihex.studies import render as rd  # noqa: E402
 from trihex.studies.pixelsets import sampler_sets  # noqa: E402
@@ -145,8 +145,6 @@ def shifted(strata: np.ndarray, n: int, rng: np.random.Generator,
 def method_sets(mi, method: str, n: int, sets: int, seed: int) -> np.ndarray | None:
     """(sets, n, 2) sets of ``method`` (None where it has no sets of n)."""
     rng = np.random.default_rng([seed, n, METHODS.index(method)])
-    cols, rows = cmj_grid(n)
-    has_grid = rows <= MAX_ASPECT * cols
     if method == "multijitter":                  # only the counts it renders exactly
         level = mi.log_level()
         mi.set_log_level(mi.LogLevel.Error)      # its warning that it rounds the count
@@ -161,9 +159,9 @@ def method_sets(mi, method: str, n: int, sets: int, seed: int) -> np.ndarray | N
     if method == "lattice":
         return shifted(lattice_strata(n, sets, rng), n, rng, grid=(1, n))
     if method == "cmj-uniform":
-        if not has_grid:
+        if not has_grid(n):
             return None
-        pts = _grid_points(rng, sets, cols, rows)
+        pts = _grid_points(rng, sets, *cmj_grid(n))
         return shifted(np.argsort(np.argsort(pts, axis=1), axis=1).astype(np.float64), n, rng)
     return None
 
