@@ -197,18 +197,19 @@ def stratasets_study(out: Path, sizes=SIZES, sets: int = 2000, seed: int = 0,
 
 def _chart(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
-    groups = [s for s in (SIZES[:7], SIZES[7:16], SIZES[16:]) if s]
+    sizes = sorted({r["n"] for r in rows})            # one column a size, in order
+    breaks = [i for i in range(1, len(sizes)) if sizes[i] > 2 * sizes[i - 1]]
     for ax, kind in zip(axes, ("smooth", "edge")):
         for method in METHODS:
             sel = [r for r in rows if r["method"] == method]
-            xs = [SIZES.index(r["n"]) if r["n"] in SIZES else r["n"] for r in sel]
-            ax.plot(xs, [r[f"{kind}_vs_iid"] for r in sel], "o", ms=4, label=method)
-        ax.set_xticks(range(len(SIZES)), [str(n) for n in SIZES], fontsize=6, rotation=90)
+            ax.plot([sizes.index(r["n"]) for r in sel], [r[f"{kind}_vs_iid"] for r in sel],
+                    "o", ms=4, label=method)
+        ax.set_xticks(range(len(sizes)), [str(n) for n in sizes], fontsize=6, rotation=90)
         ax.set_title(f"{kind} integrands")
         ax.set_xlabel("set size n (a pixel's count)")
         ax.grid(True, alpha=0.3)
-        for g in groups[1:]:
-            ax.axvline(SIZES.index(g[0]) - 0.5, color="0.6", lw=0.6)
+        for i in breaks:                               # between the groups of sizes
+            ax.axvline(i - 0.5, color="0.6", lw=0.6)
     axes[0].set_ylabel("MSE / independent points' MSE")
     axes[0].set_yscale("log")
     axes[1].legend(fontsize=7)
