@@ -28,8 +28,7 @@ def test01_shipped_tiles_stratified_per_cell(tiles):
 
 def test02_draws_keep_strata_and_count_pixels(tiles):
     """Under every symmetry the cells stay stratified, and the pixel counts of the quadrant
-    tables (and their range) are the points that film_points puts in each pixel (around
-    the film)."""
+    tables are the points that film_points puts in each pixel (around the film)."""
     tl = tiles[16]
     for g in range(8):
         d = ft.Draw(1, g, (3, 5), (0.3, 0.8))
@@ -43,7 +42,6 @@ def test02_draws_keep_strata_and_count_pixels(tiles):
             real = np.bincount(pix[:, 1] * w + pix[:, 0], minlength=w * h).reshape(h, w)
             _, counts = ft.quadrants(p, d.shift)
             assert np.array_equal(ft.pixel_counts(counts, d, tl.side, w, h), real)
-            assert ft.count_range(counts, d, tl.side, w, h) == (real.min(), real.max())
             assert real.sum() == w * h * 16
 
 
@@ -75,25 +73,26 @@ def _sampler(mi, w, h, spp, **props):
 
 @llvm_only
 @pytest.mark.filterwarnings("ignore:.*filter unchecked")
-@pytest.mark.parametrize("w,h,spp", [(13, 7, 16), (8, 8, 4), (5, 9, 1)])
-def test04_lanes_get_the_tile(llvm, tiles, w, h, spp):
+@pytest.mark.parametrize("w,h,spp,seed", [(13, 7, 16, 3), (13, 7, 16, 5), (13, 7, 16, 6),
+                                         (13, 7, 16, 11), (8, 8, 4, 3), (5, 9, 1, 3)])
+def test04_lanes_get_the_tile(llvm, tiles, w, h, spp, seed):
     """The lanes' film positions are the host twin's points (each within the jitter of the
-    1/65536 step of a distinct one), lane l in cell l // n, a cell's quadrants in turn;
-    the later dimensions are keyed by the pixel each point lies in: its lanes' ranks are 0 .. n_q - 1, next_1d hits
+    1/65536 step of a distinct one), in the order of the pixel each lies in, for each of
+    the four cases of the shift (each coordinate below or above 1/2); the later
+    dimensions are keyed by that pixel: its lanes' ranks are 0 .. n_q - 1, next_1d hits
     each 1/n_q stratum of the pixel once, and a later next_2d each stratum of both
     projections once and, where n_q has a CMJ grid m x k, each of its cells once."""
     from scipy.spatial import cKDTree
     mi = llvm
     s = _sampler(mi, w, h, spp, seed=5)
-    s.seed(3, w * h * spp)
+    s.seed(seed, w * h * spp)             # seeds 3, 5, 6, 11: the shift's four cases
     off = np.array(s.next_2d(), dtype=np.float64).T
     lane_pixel = np.arange(w * h * spp) // spp
     p = off + np.stack([lane_pixel % w, lane_pixel // w], axis=1)
-    d = ft.draw(tiles[spp], [5, 3, 0, 0x711E])
+    d = ft.draw(tiles[spp], [5, seed, 0, 0x711E])
     want = ft.film_points(tiles[spp], d, w, h)
     dist, near = cKDTree(want, boxsize=[w, h]).query(p % [w, h])    # around the film
     assert dist.max() < 3e-5 and len(np.unique(near)) == len(p)
-    assert np.array_equal(near // spp, lane_pixel)            # lane l: a point of cell l // n
     assert f"mode='film (tiles {tiles[spp].side}x{tiles[spp].side}; filter unchecked)'" in str(s)
     q = np.array(s.fl_q, dtype=np.int64)
     r = np.array(s.fl_r, dtype=np.int64)
@@ -101,8 +100,7 @@ def test04_lanes_get_the_tile(llvm, tiles, w, h, spp):
     pix = np.floor(p).astype(np.int64) % [w, h]
     inside = np.abs(p - np.round(p)).min(axis=1) > 1e-4     # clear of a pixel border
     assert np.array_equal(q[inside], (pix[:, 1] * w + pix[:, 0])[inside])
-    quadrant = (q % w != lane_pixel % w) + 2 * (q // w != lane_pixel // w)
-    assert np.all(np.diff(quadrant.reshape(-1, spp), axis=1) >= 0)   # a cell's quadrants in turn
+    assert np.all(np.diff(q) >= 0)                          # lanes in pixel order
     u = np.array(s.next_1d())
     v = np.array(s.next_2d(), dtype=np.float64).T
     grids = 0

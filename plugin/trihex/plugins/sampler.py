@@ -62,9 +62,8 @@ sampler"):
   camera sample). Film mode: per render seed and pass, either one projective film tile
   repeated over the sample grid, moved by a uniform shift and turned by a random symmetry
   (``trihex.runtime.film_tiles``), or one exact-count trihex set of W H spw points
-  (``trihex.plugins.film``). A tile's lane l holds a point of cell l // spw (the lane's
-  pixel moved by the shift), a cell's points by quadrant; the film set's lanes follow the
-  pixel each point lies in. The point is returned relative to the lane's pixel, so it may lie outside [0, 1)^2 (only a
+  (``trihex.plugins.film``); either way lanes follow the pixel each point lies in. The
+  point is returned relative to the lane's pixel, so it may lie outside [0, 1)^2 (only a
   non-box filter splats it where it went). Per-pixel
   mode: point ``permute_kensler(s)`` of a bank set of exactly spp points, chosen and
   toroidally shifted per pixel and dimension.
@@ -413,13 +412,12 @@ def make_sampler_class(mi, dr):
 
         def _tile_lanes(self, tiles) -> None:
             """Every lane's film offset, pixel, rank and count from one tile of this pass
-            (``trihex.runtime.film_tiles``; its host twin ``film_points``). Lane l is point
-            l mod n of film cell l div n, a cell's points sorted by quadrant (so a packet of
-            lanes splats into one pixel's footprint, as multijitter's). Pixel q holds, in
-            this order, quadrant 3 of cell (x-1, y-1), 2 of (x, y-1), 1 of (x-1, y) and 0
-            of (x, y): the point's rank there and q's count come from the four cells'
-            quadrant counts. The host builds the tile's tables (T^2 n points, T^2 counts),
-            nothing per pixel or lane."""
+            (``trihex.runtime.film_tiles``; its host twin ``film_points``). Lanes are in the
+            order of the pixel each point lies in (so a packet of lanes splats into one
+            pixel's footprint, as multijitter's): pixel q holds, in this order, quadrant 3
+            of cell (x-1, y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y); the host
+            computes the tile's quadrant tables (T^2 n points) and the prefix sum of the
+            pixel counts, the kernel the rest."""
             from trihex.runtime import film_tiles as ft
             from trihex.plugins.camera import jit_array
             w, h = self.film
@@ -429,61 +427,63 @@ def make_sampler_class(mi, dr):
             quad, counts = ft.quadrants(pts, d.shift)
             order = np.argsort(quad, axis=1, kind="stable")          # a cell's quadrants
             pts = np.take_along_axis(pts, order[..., None], axis=1)  # one after the other
-            self._film_banks(*ft.count_range(counts, d, t, w, h))
+            qstart = np.cumsum(counts, axis=1) - counts
+            nq = ft.pixel_counts(counts, d, t, w, h).reshape(-1)
+            self._film_banks(int(nq.min()), int(nq.max()))
             self.film_source = f"tiles {t}x{t}"
+            start = np.zeros(w * h + 1, np.uint32)          # lanes < 2^32: 4 bytes a pixel
+            np.cumsum(nq, dtype=np.uint32, out=start[1:])
+            del nq
+            hint = np.searchsorted(start, np.arange(w * h, dtype=np.uint32) * np.uint32(n),
+                                   "right") - 1
             p32 = pts.astype(np.uint32)
             # aligned copies: Dr.Jit reads numpy in place, and the alignment enters the kernel
             words = jit_array(mi.UInt32, (p32[..., 0] | (p32[..., 1] << 16)).reshape(-1),
                               np.uint32)
-            c = counts.astype(np.uint32)              # quadrants 0-2, 10 bits each (n <= 256)
-            packed = jit_array(mi.UInt32, c[:, 0] | (c[:, 1] << 10) | (c[:, 2] << 20),
-                               np.uint32)
+            cnt = jit_array(mi.UInt32, np.concatenate([counts, qstart], 1).reshape(-1),
+                            np.uint32)
+            start, hint = jit_array(mi.UInt32, start, np.uint32), jit_array(mi.UInt32, hint,
+                                                                            np.uint32)
             ox, oy = self._opaque(d.offset[0]), self._opaque(d.offset[1])
-            fw, fh = self._opaque(w), self._opaque(h)
             idx = dr.arange(mi.UInt32, w * h * n)
-            cell = idx // n
-            k = idx - cell * n
-            cy = cell // w
-            cx = cell - cy * w
+            q, a, b = self._lane_pixels(idx, start, hint)
+            r = idx - a
+            py = q // w
+            px = q - py * w
+            fw, fh = self._opaque(w), self._opaque(h)
+            xl = dr.select(px == 0, fw - 1, px - 1)                 # around the film
+            yu = dr.select(py == 0, fh - 1, py - 1)
 
             def tile_cell(i, j):                   # T a constant: no division in the kernel
                 return ((j + oy) % t) * t + (i + ox) % t
 
-            def parts(i, j):                       # quadrant counts 0, 1, 2 of film cell (i, j)
-                word = dr.gather(mi.UInt32, packed, tile_cell(i, j))
-                return word & 0x3FF, (word >> 10) & 0x3FF, word >> 20
-
+            c3 = dr.gather(mi.UInt32, cnt, tile_cell(xl, yu) * 8 + 3)
+            c2 = dr.gather(mi.UInt32, cnt, tile_cell(px, yu) * 8 + 2)
+            c1 = dr.gather(mi.UInt32, cnt, tile_cell(xl, py) * 8 + 1)
+            g3, g2, g1 = r < c3, r < c3 + c2, r < c3 + c2 + c1
+            cx = dr.select(g3 | (~g2 & g1), xl, px)                  # the point's cell
+            cy = dr.select(g2, yu, py)
+            quadrant = dr.select(g3, 3, dr.select(g2, 2, dr.select(g1, 1, 0)))
+            within = r - dr.select(g3, 0, dr.select(g2, c3, dr.select(g1, c3 + c2,
+                                                                      c3 + c2 + c1)))
             tc = tile_cell(cx, cy)
+            k = dr.gather(mi.UInt32, cnt, tc * 8 + 4 + quadrant) + within
             word = dr.gather(mi.UInt32, words, tc * self._opaque(n) + k)
-            e0, e1, e2 = parts(cx, cy)
-            e1 += e0
-            e2 += e1
-            quadrant = dr.select(k >= e2, 3, dr.select(k >= e1, 2, dr.select(k >= e0, 1, 0)))
-            within = k - dr.select(k >= e2, e2, dr.select(k >= e1, e1,
-                                                          dr.select(k >= e0, e0, 0)))
-            right, down = (quadrant & 1) == 1, quadrant >= 2
-            px = dr.select(right, dr.select(cx == fw - 1, 0, cx + 1), cx)   # around the film
-            py = dr.select(down, dr.select(cy == fh - 1, 0, cy + 1), cy)
-            xl = dr.select(right, cx, dr.select(cx == 0, fw - 1, cx - 1))
-            yu = dr.select(down, cy, dr.select(cy == 0, fh - 1, cy - 1))
-            a0, a1, a2 = parts(xl, yu)
-            c3 = n - a0 - a1 - a2
-            c2 = parts(px, yu)[2]
-            c1 = parts(xl, py)[1]
-            c0 = parts(px, py)[0]
-            before = dr.select(quadrant == 3, 0, dr.select(quadrant == 2, c3, dr.select(
-                quadrant == 1, c3 + c2, c3 + c2 + c1)))
             j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667)
             u = (mi.Float(word & 0xFFFF) + mi.Float(j0 >> 8) * to_unit) * (1.0 / 65536)
             v = (mi.Float(word >> 16) + mi.Float(j1 >> 8) * to_unit) * (1.0 / 65536)
             sx, sy = (dr.opaque(mi.Float, c) for c in d.shift)
             fx = sx + dr.minimum(u, _BELOW_ONE)                     # in [0, 2)
             fy = sy + dr.minimum(v, _BELOW_ONE)
+            lane = idx // n
+            ly = lane // w
+            lx = lane - ly * w
             wf, hf = mi.Float(fw), mi.Float(fh)
-            self.fl_offset = mi.Point2f(dr.select(mi.Float(cx) + fx >= wf, fx - wf, fx),
-                                        dr.select(mi.Float(cy) + fy >= hf, fy - hf, fy))
-            self.fl_q, self.fl_r = py * fw + px, before + within
-            self.fl_n = c0 + c1 + c2 + c3
+            fx = dr.select(mi.Float(cx) + fx >= wf, fx - wf, fx)
+            fy = dr.select(mi.Float(cy) + fy >= hf, fy - hf, fy)
+            self.fl_offset = mi.Point2f(mi.Float(mi.Int32(cx) - mi.Int32(lx)) + fx,
+                                        mi.Float(mi.Int32(cy) - mi.Int32(ly)) + fy)
+            self.fl_q, self.fl_r, self.fl_n = q, r, b - a
             self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
 
         def _lane_pixels(self, idx, start, hint):

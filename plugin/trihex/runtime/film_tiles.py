@@ -126,23 +126,8 @@ def pixel_counts(counts: np.ndarray, d: Draw, side: int, width: int, height: int
     """(H, W) int32 points in every pixel: pixel (x, y) holds quadrant 3 of cell (x-1,
     y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y), around the film. Built from the
     tile's rows and columns (4 bytes a pixel a term, no per-pixel index arrays)."""
-    return _counts_at(counts, d, side, width, height, np.arange(width), np.arange(height))
-
-
-def count_range(counts: np.ndarray, d: Draw, side: int, width: int, height: int
-                ) -> tuple[int, int]:
-    """The least and the most points of a pixel (``pixel_counts``' min and max) from at
-    most (T + 1)^2 pixels: pixel x's tile columns are those of x - 1 and x, which for x = 1
-    .. W - 1 repeat with period T; x = 0 pairs the wrap column W - 1 with column 0."""
-    c = _counts_at(counts, d, side, width, height, np.arange(min(width, side + 1)),
-                   np.arange(min(height, side + 1)))
-    return int(c.min()), int(c.max())
-
-
-def _counts_at(counts: np.ndarray, d: Draw, side: int, width: int, height: int,
-               x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """(len(y), len(x)) int32: the points of pixels (x, y) (``pixel_counts``)."""
     c = counts.astype(np.int32).reshape(side, side, 4)          # [tile row, column, q]
+    x, y = np.arange(width), np.arange(height)
     col, col_l = (x + d.offset[0]) % side, ((x - 1) % width + d.offset[0]) % side
     row, row_u = (y + d.offset[1]) % side, ((y - 1) % height + d.offset[1]) % side
     out = c[row_u][:, col_l, 3]
