@@ -50,17 +50,31 @@ def test01_values_in_unit_square_and_pixel_sets_differ(variant):
     assert all(len(set(np.floor(row * spp).astype(int))) == spp for row in one)
 
 
+def _one_per_stratum(x: np.ndarray, n: int) -> bool:
+    """One value per 1/n stratum; a float32 value rounded up onto a stratum's lower edge
+    (x n within 1e-5 above an integer that another value holds) counts as the stratum
+    below, where it was drawn (multijitter rounds the same way)."""
+    f = np.floor(x * n).astype(int)
+    values, counts = np.unique(f, return_counts=True)
+    for v in values[counts > 1]:
+        f[(f == v) & (x * n - v < 1e-5)] -= 1
+    return sorted(f) == list(range(n))
+
+
 @llvm_only
 def test02_pixel_histograms_stratified_like_multijitter():
-    """Per-pixel 8x8 histograms of 64 samples: count variance of trihex vs independent
-    (Poisson, ~1) and multijitter (0 on the cells it stratifies)."""
+    """Per-pixel 8x8 histograms of 64 samples: count variance of the default film position
+    (``pixel_points='cmj'``: one point per cell and per 1/spp stratum, as multijitter's)
+    and of the trihex bank sets (``pixel_points='trihex'``) vs independent (Poisson, ~1)
+    and multijitter (0 on the cells it stratifies)."""
     mi.set_variant("llvm_ad_rgb")
     register()
     spp, pixels = 64, 512
-    var, strata = {}, {}
-    for name in ("independent", "multijitter", "trihex"):
-        s = mi.load_dict({"type": name, "sample_count": spp})
-        s.set_samples_per_wavefront(spp) if name != "trihex" else None
+    var, strata, exact = {}, {}, {}
+    for name, props in (("independent", {}), ("multijitter", {}), ("trihex", {}),
+                        ("trihex-bank", {"pixel_points": "trihex"})):
+        s = mi.load_dict({"type": name.split("-")[0], "sample_count": spp, **props})
+        s.set_samples_per_wavefront(spp) if name in ("independent", "multijitter") else None
         s.seed(0, pixels * spp)
         p = np.array(s.next_2d()).T.reshape(pixels, spp, 2)
         cell = np.floor(p[..., 0] * 8).astype(int) * 8 + np.floor(p[..., 1] * 8).astype(int)
@@ -70,10 +84,14 @@ def test02_pixel_histograms_stratified_like_multijitter():
         x = np.sort(p[..., 0], axis=1)
         gaps = np.diff(np.concatenate([x, x[:, :1] + 1], axis=1), axis=1)
         strata[name] = np.abs(gaps - 1 / spp).max()
+        exact[name] = all(_one_per_stratum(p[i, :, c], spp)
+                          for i in range(pixels) for c in range(2))
     assert var["multijitter"] < 0.05
     assert var["independent"] > 0.8
-    assert var["trihex"] < 0.35 * var["independent"]
-    assert strata["trihex"] < 1e-5            # exactly one x per shifted 1/spp stratum
+    assert var["trihex"] == 0 and exact["trihex"] and exact["multijitter"]
+    assert var["trihex-bank"] < 0.35 * var["independent"]
+    assert strata["trihex-bank"] < 1e-5       # exactly one x per shifted 1/spp stratum
+    assert "pixel_points='cmj'" in str(mi.load_dict({"type": "trihex"}))
 
 
 @llvm_only

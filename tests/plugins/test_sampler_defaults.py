@@ -78,7 +78,8 @@ def test04_auto_is_per_pixel_in_scalar_variants(scalar):
 
 def test05_bad_mode_and_dims_name_the_choices(scalar):
     for prop, value, valid in (("mode", "tiles", "auto, pixel, film"),
-                               ("dims", "sobol", "cmj, trihex")):
+                               ("dims", "sobol", "cmj, trihex"),
+                               ("pixel_points", "sobol", "cmj, trihex")):
         with pytest.raises(Exception) as info:
             mi.load_dict({"type": "trihex", prop: value})
         last = str(info.value).strip().splitlines()[-1]
@@ -96,8 +97,10 @@ def _strata_ok(v: np.ndarray, n: int) -> bool:
 @llvm_only
 @pytest.mark.parametrize("spp", [7, 12, 16, 64])
 def test06_pixel_mode_later_dimensions_one_point_per_stratum(llvm, spp):
-    """Pixel mode: in every pixel, each projection of every later 2D dimension holds one
-    point per 1/spp stratum (and so does next_1d); the film dimension is trihex's."""
+    """Pixel mode: in every pixel, each projection of the film dimension and of every later
+    2D dimension holds one point per 1/spp stratum (and so does next_1d). The film
+    dimension is pixel_points' whatever dims is: CMJ by default, a trihex set with
+    pixel_points='trihex'."""
     w, h = 5, 3
     s = mi.load_dict({"type": "trihex", "sample_count": spp, "mode": "pixel",
                       "film_width": w, "film_height": h})
@@ -106,13 +109,20 @@ def test06_pixel_mode_later_dimensions_one_point_per_stratum(llvm, spp):
     dims = [np.array(s.next_2d()), np.array(s.next_1d())[None], np.array(s.next_2d())]
     for pix in range(w * h):
         lanes = slice(pix * spp, (pix + 1) * spp)
-        for v in dims:
+        for v in [film] + dims:
             assert all(_strata_ok(c[lanes], spp) for c in v)
     t = mi.load_dict({"type": "trihex", "sample_count": spp, "mode": "pixel", "dims": "trihex",
                       "film_width": w, "film_height": h})
     t.seed(2, w * h * spp)
-    assert np.array_equal(film, np.array(t.next_2d()))        # the film position is trihex's
-    assert not np.array_equal(dims[0], np.array(t.next_2d()))
+    assert np.array_equal(film, np.array(t.next_2d()))        # the film position is CMJ's
+    later = np.array(t.next_2d())
+    assert not np.array_equal(dims[0], later)
+    b = mi.load_dict({"type": "trihex", "sample_count": spp, "mode": "pixel", "dims": "trihex",
+                      "pixel_points": "trihex", "film_width": w, "film_height": h})
+    b.seed(2, w * h * spp)
+    bank = np.array(b.next_2d())
+    assert not np.array_equal(film, bank)                     # a trihex bank set
+    assert np.array_equal(later, np.array(b.next_2d()))      # the later ones: the same
 
 
 @llvm_only

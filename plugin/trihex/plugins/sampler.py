@@ -32,8 +32,8 @@
  * - mode
    - |string|
    - ``auto``: ``film`` where it is valid (JIT variant, sensor found, non-box filter,
-     camera-ray integrator), else ``pixel``; ``pixel``: a trihex set per pixel for the film
-     position; ``film``: the film positions (dimension 0) from one trihex set over the
+     camera-ray integrator), else ``pixel``; ``pixel``: a set per pixel for the film
+     position (``pixel_points``); ``film``: the film positions (dimension 0) from one trihex set over the
      whole film, the other dimensions from per-pixel sets sized to each pixel's share of it
      (see Film mode). (Default: ``auto``)
  * - dims
@@ -46,6 +46,11 @@
      every pixel-sized cell stratified, blue noise across the cells) where the table
      ``tables/film_tiles.npz`` has the pass's samples per pixel (powers of two to 256),
      else the trihex film set; ``trihex``, always the trihex film set. (Default: ``tiles``)
+ * - pixel_points
+   - |string|
+   - Per-pixel mode's film positions: ``cmj``, a correlated multi-jittered set of spp
+     points per pixel (Kensler's, as ``multijitter``'s); ``trihex``, a trihex bank set
+     (``table``, ``sets``, ``projections``), toroidally shifted. (Default: ``cmj``)
  * - film_width, film_height
    - |int|
    - The film's sample grid (crop size, plus twice the filter border with
@@ -65,8 +70,10 @@ sampler"):
   (``trihex.plugins.film``); either way lanes follow the pixel each point lies in. The
   point is returned relative to the lane's pixel, so it may lie outside [0, 1)^2 (only a
   non-box filter splats it where it went). Per-pixel
-  mode: point ``permute_kensler(s)`` of a bank set of exactly spp points, chosen and
-  toroidally shifted per pixel and dimension.
+  mode: point ``permute_kensler(s)`` of the pixel's CMJ set of spp points
+  (``pixel_points='cmj'``: a box filter integrates each pixel alone, where CMJ beats the
+  trihex sets on edges), or of a bank set, chosen and toroidally shifted per pixel and
+  dimension.
 * **The later dimensions** are drawn per pixel: in film mode per the pixel that the film
   point lies in, for that pixel's count n_q. ``dims='cmj'``: correlated multi-jittered sets
   (Kensler's formula per pixel; in film mode a bank of exactly-n_q-point CMJ sets with
@@ -104,7 +111,7 @@ from trihex.plugins.registry import (PluginError, check_properties,
 PLUGIN = "trihex"
 PROJECTIONS = ("stratified", "trihex")
 _PROPS = ("sample_count", "seed", "table", "sets", "projections", "emitter_slots",
-          "film_width", "film_height", "mode", "dims", "film_points")
+          "film_width", "film_height", "mode", "dims", "film_points", "pixel_points")
 MODES = ("auto", "pixel", "film")
 #: What draws the dimensions after the film position: correlated multi-jittered sets of the
 #: pixel's count, or trihex sets (module docs).
@@ -112,6 +119,8 @@ DIMS = ("cmj", "trihex")
 #: Film mode's film positions: projective film tiles where the table has the pass's
 #: samples per pixel (else the trihex film set), or always the trihex film set.
 FILM_POINTS = ("tiles", "trihex")
+#: Per-pixel mode's film positions: a correlated multi-jittered set, or a trihex bank set.
+PIXEL_POINTS = ("cmj", "trihex")
 MAX_SAMPLE_COUNT = 1 << 20
 MAX_SETS = 1 << 14                  # a bank's build time grows with its sets
 
@@ -203,6 +212,7 @@ def make_sampler_class(mi, dr):
             self.mode = prop_str(props, "mode", "auto", _error, MODES)
             self.dims = prop_str(props, "dims", "cmj", _error, DIMS)
             self.film_points = prop_str(props, "film_points", "tiles", _error, FILM_POINTS)
+            self.pixel_points = prop_str(props, "pixel_points", "cmj", _error, PIXEL_POINTS)
             self.film_source = ""            # what placed the last film set's points
             self.grid = cmj_grid(self.sample_count())
             self._check_table()
@@ -272,9 +282,10 @@ def make_sampler_class(mi, dr):
                 return
             self.n_sets = power_of_two_sets(self.requested_sets, spp, MAX_BANK_POINTS,
                                             f"{PLUGIN} sampler")
-            arr = self._table_call(point_bank, self.table, spp, self.n_sets, self.base_seed,
-                                   self.projections)
-            self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
+            if "trihex" in (self.pixel_points, self.dims):   # the sets _trihex_2d reads
+                arr = self._table_call(point_bank, self.table, spp, self.n_sets,
+                                       self.base_seed, self.projections)
+                self.bank = mi.Float(np.ascontiguousarray(arr.ravel())) if jit else arr
             self._bank_key = key
 
         def _bind(self, wavefront: int) -> None:
@@ -628,18 +639,20 @@ def make_sampler_class(mi, dr):
                 return self._points_next(2)
             if self.film_active:
                 return self._film_next_2d(active)
-            film_dim = self._calls == 0
+            film_dim = self._calls == 0 and self.pixel_points != self.dims
             self._calls += 1
             h0, h1, s, pixel, d, epoch = self._lane()
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
-            if self.dims == "cmj":
-                point = self._cmj_2d(j, h0, h1)
-                if film_dim and jit:
-                    point = dr.select(d == 0, self._trihex_2d(h0, h1, j, active), point)
-                elif film_dim and d == 0:
-                    point = self._trihex_2d(h0, h1, j, active)
-            else:
-                point = self._trihex_2d(h0, h1, j, active)
+
+            def draw(kind):
+                return self._cmj_2d(j, h0, h1) if kind == "cmj" else \
+                    self._trihex_2d(h0, h1, j, active)
+
+            point = draw(self.dims)
+            if film_dim and jit:                   # dimension 0: pixel_points' set
+                point = dr.select(d == 0, draw(self.pixel_points), point)
+            elif film_dim and d == 0:
+                point = draw(self.pixel_points)
             if self.slots:
                 point = self._slot_code(point, j, pixel, d, epoch, spp)
             return point
@@ -766,6 +779,8 @@ def make_sampler_class(mi, dr):
                 p["dims"] = self.dims
             if self.film_points != "tiles":
                 p["film_points"] = self.film_points
+            if self.pixel_points != "cmj":
+                p["pixel_points"] = self.pixel_points
             return p
 
         def fork(self):
@@ -810,6 +825,7 @@ def make_sampler_class(mi, dr):
                     f" (film: {self.film_source})" if self.film_source else " (film)"
             return (f"TrihexSampler[sample_count={self.sample_count()}, mode='{mode}', "
                     f"dims='{self.dims}', film_points='{self.film_points}', "
+                    f"pixel_points='{self.pixel_points}', "
                     f"table='{self.table}', sets={self.n_sets}, "
                     f"projections='{self.projections}', "
                     f"emitter_slots='{self.slots_text}', seed={self.base_seed}{extra}]")
