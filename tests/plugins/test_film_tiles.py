@@ -7,6 +7,7 @@ import pytest
 from helpers import llvm_only
 from trihex.runtime import film_tiles as ft
 from trihex.runtime.cmj import shift_grid
+from trihex.plugins.sampler import ALIGNED_SPW
 
 
 @pytest.fixture(scope="module")
@@ -74,11 +75,14 @@ def _sampler(mi, w, h, spp, **props):
 @llvm_only
 @pytest.mark.filterwarnings("ignore:.*filter unchecked")
 @pytest.mark.parametrize("w,h,spp,seed", [(13, 7, 16, 3), (13, 7, 16, 5), (13, 7, 16, 6),
-                                         (13, 7, 16, 11), (8, 8, 4, 3), (5, 9, 1, 3)])
+                                         (13, 7, 16, 11), (8, 8, 4, 3), (5, 9, 1, 3),
+                                         (9, 7, 64, 4), (11, 6, 8, 3)])
 def test04_lanes_get_the_tile(llvm, tiles, w, h, spp, seed):
     """The lanes' film positions are the host twin's points (each within the jitter of the
-    1/65536 step of a distinct one), in the order of the pixel each lies in, for each of
-    the four cases of the shift (each coordinate below or above 1/2); the later
+    1/65536 step of a distinct one), for each of the four cases of the shift (each
+    coordinate below or above 1/2); lanes in the order of the pixel each point lies in,
+    or (ALIGNED_SPW) lane i of block P the pixel's point i while i < n_P and other pixels'
+    points past spw after it; the later
     dimensions are keyed by that pixel: its lanes' ranks are 0 .. n_q - 1, next_1d hits
     each 1/n_q stratum of the pixel once, and a later next_2d each stratum of both
     projections once and, where n_q has a CMJ grid m x k, each of its cells once."""
@@ -100,7 +104,13 @@ def test04_lanes_get_the_tile(llvm, tiles, w, h, spp, seed):
     pix = np.floor(p).astype(np.int64) % [w, h]
     inside = np.abs(p - np.round(p)).min(axis=1) > 1e-4     # clear of a pixel border
     assert np.array_equal(q[inside], (pix[:, 1] * w + pix[:, 0])[inside])
-    assert np.all(np.diff(q) >= 0)                          # lanes in pixel order
+    if ALIGNED_SPW[0] <= spp <= ALIGNED_SPW[1]:              # own points first
+        i = np.arange(len(q)) % spp
+        own = i < np.bincount(q, minlength=w * h)[lane_pixel]
+        assert np.array_equal(q[own], lane_pixel[own]) and np.array_equal(r[own], i[own])
+        assert np.all(r[~own] >= spp) and np.all(q[~own] != lane_pixel[~own])
+    else:
+        assert np.all(np.diff(q) >= 0)                      # lanes in pixel order
     u = np.array(s.next_1d())
     v = np.array(s.next_2d(), dtype=np.float64).T
     grids = 0

@@ -67,7 +67,8 @@ sampler"):
   camera sample). Film mode: per render seed and pass, either one projective film tile
   repeated over the sample grid, moved by a uniform shift and turned by a random symmetry
   (``trihex.runtime.film_tiles``), or one exact-count trihex set of W H spw points
-  (``trihex.plugins.film``); either way lanes follow the pixel each point lies in. The
+  (``trihex.plugins.film``); lanes follow the pixel each point lies in (with tiles at 8 to
+  32 samples per pass, each lane block holds its own pixel's points first). The
   point is returned relative to the lane's pixel, so it may lie outside [0, 1)^2 (only a
   non-box filter splats it where it went). Per-pixel
   mode: point ``permute_kensler(s)`` of the pixel's CMJ set of spp points
@@ -122,6 +123,11 @@ FILM_POINTS = ("tiles", "trihex")
 #: Per-pixel mode's film positions: a correlated multi-jittered set, or a trihex bank set.
 PIXEL_POINTS = ("cmj", "trihex")
 MAX_SAMPLE_COUNT = 1 << 20
+#: Film tiles' samples per wavefront whose lanes keep their own pixel's points first
+#: (``_aligned_lanes``): a lane block is then one or two whole packets of the LLVM
+#: backend's 8 or 16 lanes, which Mitsuba's splat takes in one piece; other counts keep
+#: pixel order (measured: results, "Lane order and Mitsuba's splat").
+ALIGNED_SPW = (8, 32)
 MAX_SETS = 1 << 14                  # a bank's build time grows with its sets
 
 
@@ -423,12 +429,13 @@ def make_sampler_class(mi, dr):
 
         def _tile_lanes(self, tiles) -> None:
             """Every lane's film offset, pixel, rank and count from one tile of this pass
-            (``trihex.runtime.film_tiles``; its host twin ``film_points``). Lanes are in the
-            order of the pixel each point lies in (so a packet of lanes splats into one
-            pixel's footprint, as multijitter's): pixel q holds, in this order, quadrant 3
-            of cell (x-1, y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y); the host
-            computes the tile's quadrant tables (T^2 n points) and the prefix sum of the
-            pixel counts, the kernel the rest."""
+            (``trihex.runtime.film_tiles``; its host twin ``film_points``). A lane's point
+            is point r of the pixel q it lies in: pixel q holds, in this order, quadrant 3
+            of cell (x-1, y-1), 2 of (x, y-1), 1 of (x-1, y) and 0 of (x, y). Lanes hold
+            (q, r) so that a packet of lanes splats into few pixels, as multijitter's: in
+            pixel order, or, for ``ALIGNED_SPW``, each lane's own pixel first
+            (``_lane_tables``). The host computes the tile's quadrant tables (T^2 n points)
+            and prefix sums of the pixel counts, the kernel the rest."""
             from trihex.runtime import film_tiles as ft
             from trihex.plugins.camera import jit_array
             w, h = self.film
@@ -442,23 +449,22 @@ def make_sampler_class(mi, dr):
             nq = ft.pixel_counts(counts, d, t, w, h).reshape(-1)
             self._film_banks(int(nq.min()), int(nq.max()))
             self.film_source = f"tiles {t}x{t}"
-            start = np.zeros(w * h + 1, np.uint32)          # lanes < 2^32: 4 bytes a pixel
-            np.cumsum(nq, dtype=np.uint32, out=start[1:])
+            lanes = self._lane_tables(nq.astype(np.uint32))
             del nq
-            hint = np.searchsorted(start, np.arange(w * h, dtype=np.uint32) * np.uint32(n),
-                                   "right") - 1
             p32 = pts.astype(np.uint32)
             # aligned copies: Dr.Jit reads numpy in place, and the alignment enters the kernel
             words = jit_array(mi.UInt32, (p32[..., 0] | (p32[..., 1] << 16)).reshape(-1),
                               np.uint32)
             cnt = jit_array(mi.UInt32, np.concatenate([counts, qstart], 1).reshape(-1),
                             np.uint32)
-            start, hint = jit_array(mi.UInt32, start, np.uint32), jit_array(mi.UInt32, hint,
-                                                                            np.uint32)
+            lanes = [jit_array(mi.UInt32, a, np.uint32) for a in lanes]
             ox, oy = self._opaque(d.offset[0]), self._opaque(d.offset[1])
             idx = dr.arange(mi.UInt32, w * h * n)
-            q, a, b = self._lane_pixels(idx, start, hint)
-            r = idx - a
+            if len(lanes) == 4:
+                q, r, count = self._aligned_lanes(idx, *lanes)
+            else:
+                q, a, b = self._lane_pixels(idx, *lanes)
+                r, count = idx - a, b - a
             py = q // w
             px = q - py * w
             fw, fh = self._opaque(w), self._opaque(h)
@@ -494,8 +500,52 @@ def make_sampler_class(mi, dr):
             fy = dr.select(mi.Float(cy) + fy >= hf, fy - hf, fy)
             self.fl_offset = mi.Point2f(mi.Float(mi.Int32(cx) - mi.Int32(lx)) + fx,
                                         mi.Float(mi.Int32(cy) - mi.Int32(ly)) + fy)
-            self.fl_q, self.fl_r, self.fl_n = q, r, b - a
+            self.fl_q, self.fl_r, self.fl_n = q, r, count
             self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
+
+        def _lane_tables(self, nq: np.ndarray) -> tuple[np.ndarray, ...]:
+            """The host's tables of the lane layout for the pixel counts ``nq`` (uint32):
+            with ALIGNED_SPW[0] <= spw <= ALIGNED_SPW[1], (counts, excess prefix, shortfall
+            prefix, hint) for ``_aligned_lanes``; else pixel order, (start, hint) for
+            ``_lane_pixels`` (module docs, Film mode)."""
+            n = self.spw
+            wh = len(nq)
+            if ALIGNED_SPW[0] <= n <= ALIGNED_SPW[1]:
+                over, under = np.maximum(nq, n) - n, np.maximum(nq, n) - nq
+                excess = np.zeros(wh + 1, np.uint32)        # lanes < 2^32: 4 bytes a pixel
+                np.cumsum(over, dtype=np.uint32, out=excess[1:])
+                short = np.cumsum(under, dtype=np.uint32) - under  # missing before block P
+                hint = np.searchsorted(excess, short, "right") - 1
+                return nq, excess, short, hint
+            start = np.zeros(wh + 1, np.uint32)
+            np.cumsum(nq, dtype=np.uint32, out=start[1:])
+            hint = np.searchsorted(start, np.arange(wh, dtype=np.uint32) * np.uint32(n),
+                                   "right") - 1
+            return start, hint
+
+        def _aligned_lanes(self, idx, npix, excess, short, hint):
+            """(q, r, n_q) per lane: lane i of block P holds point i of pixel P while i <
+            n_P; the rest of a block short of spw holds the excess points (ranks spw ..
+            n_q - 1) of the pixels with more, the g-th excess point for the g-th missing
+            lane (``excess``, ``short``: their prefix sums; ``hint``: the pixel holding
+            excess point short[P])."""
+            n = self.spw
+            block = idx // n
+            i = idx - block * n
+            n_p = dr.gather(mi.UInt32, npix, block)
+            own = i < n_p
+            g = dr.gather(mi.UInt32, short, block, ~own) + i - n_p
+            q = dr.gather(mi.UInt32, hint, block, ~own)
+            e1 = dr.gather(mi.UInt32, excess, q + 1, ~own)
+
+            def step(q, e1):
+                return q + 1, dr.gather(mi.UInt32, excess, q + 2)
+
+            q, e1 = dr.while_loop((q, e1), lambda q, e1: ~own & (e1 <= g), step,
+                                  labels=("q", "e1"), label="trihex_film_excess")
+            r = dr.select(own, i, n + g - dr.gather(mi.UInt32, excess, q, ~own))
+            q = dr.select(own, block, q)
+            return q, r, dr.select(own, n_p, dr.gather(mi.UInt32, npix, q, ~own))
 
         def _lane_pixels(self, idx, start, hint):
             """(q, a, b) per lane: the pixel q holding lane idx in pixel order, and its
