@@ -33,9 +33,9 @@
    - |string|
    - ``auto``: ``film`` where it is valid (JIT variant, sensor found, non-box filter,
      camera-ray integrator), else ``pixel``; ``pixel``: a set per pixel for the film
-     position (``pixel_points``); ``film``: the film positions (dimension 0) from one trihex set over the
-     whole film, the other dimensions from per-pixel sets sized to each pixel's share of it
-     (see Film mode). (Default: ``auto``)
+     position (``pixel_points``); ``film``: the film positions (dimension 0) from one set
+     over the whole film (``film_points``), the other dimensions from per-pixel sets sized
+     to each pixel's share of it (see Film mode). (Default: ``auto``)
  * - dims
    - |string|
    - The dimensions after the film position: ``cmj``, correlated multi-jittered sets of
@@ -125,8 +125,9 @@ PIXEL_POINTS = ("cmj", "trihex")
 MAX_SAMPLE_COUNT = 1 << 20
 #: Film tiles' samples per wavefront whose lanes keep their own pixel's points first
 #: (``_aligned_lanes``): a lane block is then one or two whole packets of the LLVM
-#: backend's 8 or 16 lanes, which Mitsuba's splat takes in one piece; other counts keep
-#: pixel order (measured: results, "Lane order and Mitsuba's splat").
+#: backend's lanes (16 on the machine that measured it, 8 with AVX2), which Mitsuba's
+#: splat takes in one piece; other counts keep pixel order (results, "Lane order and
+#: Mitsuba's splat").
 ALIGNED_SPW = (8, 32)
 MAX_SETS = 1 << 14                  # a bank's build time grows with its sets
 
