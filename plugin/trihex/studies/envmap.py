@@ -1,7 +1,8 @@
 """``trihex study envmap``: environment-map importance sampling, methods (a) and (b).
 
 Method (a), sampler ``trihex``: Mitsuba's ``envmap`` emitter warps the sampler's 2D emitter
-sample (Hierarchical2D); trihex feeds it a full per-pixel trihex set in that dimension.
+sample (Hierarchical2D); the trihex sampler feeds it its per-pixel set of that dimension
+(CMJ by default, a trihex set with ``dims='trihex'``).
 Method (b), ``trihex_envmap``: the ``trihex_envmap`` emitter places the light samples with
 the exact-intensity adaptive trihex sampler on the map's equal-area square (``trihex.plugins.envmap``);
 its scenes are reloaded per spp (the emitter's sample_count) and the light-pool build time
