@@ -718,14 +718,16 @@ def make_sampler_class(mi, dr):
             if jit:
                 sx = mi.permute_kensler(col, m, seed * 0x51633E2D)
                 sy = mi.permute_kensler(row, n, seed * 0x02E5BE93)
-                j0, j1 = mi.sample_tea_32(p, h1 ^ 0xA399D265)    # both jitters, one hash
+                # both jitters from one hash, its random word first: 4-round TEA with
+                # the point's index in v0 left the jitters of a pixel correlated
+                j0, j1 = mi.sample_tea_32(h1 ^ 0xA399D265, p)
                 jx, jy = mi.Float(j0 >> 8) * to_unit, mi.Float(j1 >> 8) * to_unit
                 x = (mi.Float(col) + (mi.Float(sy) + jx) * (1.0 / n)) * (1.0 / m)
                 y = (mi.Float(row) + (mi.Float(sx) + jy) * (1.0 / m)) * (1.0 / n)
                 return mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
             sx = mi.permute_kensler(col, m, (seed * 0x51633E2D) & 0xFFFFFFFF)
             sy = mi.permute_kensler(row, n, (seed * 0x02E5BE93) & 0xFFFFFFFF)
-            j0, j1 = mi.sample_tea_32(p, h1 ^ 0xA399D265)
+            j0, j1 = mi.sample_tea_32(h1 ^ 0xA399D265, p)
             jx, jy = (j0 >> 8) * to_unit, (j1 >> 8) * to_unit
             x = (col + (sy + jx) / n) / m
             y = (row + (sx + jy) / m) / n
