@@ -48,10 +48,14 @@ def llvm():
 @pytest.mark.parametrize("spp", [1, 1024])
 @pytest.mark.parametrize("shape", [(8, 16), (2, 4)])
 def test01_constant_map_closed_form(llvm, spp, shape):
-    """A diffuse floor (albedo 0.5) under a constant map L = 0.7 has radiance 0.35."""
-    img = np.array(mi.render(_scene(np.full(shape + (3,), 0.7), spp=spp)))
-    assert np.isfinite(img).all() and img.min() >= 0
-    tol = 0.05 if spp == 1 else 0.002             # 1 spp: 64 pixel channels x 3 of noise
+    """A diffuse floor (albedo 0.5) under a constant map L = 0.7 has radiance 0.35. At 1 spp
+    the pixels share the light pool, so one render's mean is noisy (sd 0.05-0.07 over
+    seeds): the mean of 16 renders, within about 3 standard errors."""
+    scene = _scene(np.full(shape + (3,), 0.7), spp=spp)
+    renders = [np.array(mi.render(scene, seed=k)) for k in range(16 if spp == 1 else 1)]
+    img = np.mean(renders, axis=0)
+    assert all(np.isfinite(r).all() and r.min() >= 0 for r in renders)
+    tol = 0.05 if spp == 1 else 0.002
     assert abs(img.mean() - 0.35) < tol
 
 

@@ -241,3 +241,21 @@ def test10_cmj_samples_are_uniform_across_pixels(llvm, mode):
     cells = np.histogram2d(v[0], v[1], bins=8, range=[[0, 1], [0, 1]])[0].ravel()
     e = cells.sum() / cells.size
     assert ((cells - e) ** 2 / e).sum() < chi2.ppf(0.999, cells.size - 1)
+
+
+@llvm_only
+def test11_hashes_do_not_correlate_jitters(llvm):
+    """The jitter inside a CMJ sub-stratum is independent between a pixel's points and
+    between neighbouring pixels (4-round TEA keyed by counters correlated them: 0.46
+    between a pixel's points, 0.44 between neighbouring pixels' hashes)."""
+    spp, pixels = 4, 1 << 14
+    s = mi.load_dict({"type": "trihex", "sample_count": spp, "mode": "pixel"})
+    s.seed(1, pixels * spp)
+    s.next_2d()                                           # the film position
+    for p in (np.array(s.next_2d(), dtype=np.float64).T, np.array(s.next_2d()).T):
+        p = p.reshape(pixels, spp, 2)
+        cell = (np.floor(p[..., 0] * 2) + 2 * np.floor(p[..., 1] * 2)).astype(int)
+        jx = (p[..., 0] * 4) % 1.0                           # x = (col + (sy + jx) / 2) / 2
+        by_cell = np.take_along_axis(jx, np.argsort(cell, axis=1), axis=1)   # cells 0..3
+        c = np.corrcoef(np.concatenate([by_cell[1:], by_cell[:-1]], axis=1).T)
+        assert np.abs(c - np.eye(8)).max() < 0.05, np.abs(c - np.eye(8)).max()

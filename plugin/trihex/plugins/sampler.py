@@ -104,6 +104,7 @@ from trihex.memory import trim_heap
 from trihex.runtime.bank import (MAX_BANK_POINTS, film_count_range, film_sets, point_bank,
                                  power_of_two_sets)
 from trihex.runtime.cmj import BANK_SETS as CMJ_BANK_SETS
+from trihex.runtime.cmj import TEA_ROUNDS as ROUNDS
 from trihex.runtime.cmj import cmj_grid, shift_grid, strata_bank
 from trihex.plugins.filmsize import find_sensor_film
 from trihex.plugins.registry import (PluginError, check_properties,
@@ -408,7 +409,7 @@ def make_sampler_class(mi, dr):
             pixel, rank, count = self.points
             d = self.dim
             self.dim = d + 1
-            key = mi.sample_tea_32(pixel + self.key, d + self.epoch * 0x10000)[0]
+            key = mi.sample_tea_32(pixel + self.key, d + self.epoch * 0x10000, ROUNDS)[0]
             if dims == 1:
                 return strata.sample_1d(rank, count, key)
             return strata.sample_2d(rank, count, key)
@@ -487,7 +488,7 @@ def make_sampler_class(mi, dr):
             tc = tile_cell(cx, cy)
             k = dr.gather(mi.UInt32, cnt, tc * 8 + 4 + quadrant) + within
             word = dr.gather(mi.UInt32, words, tc * self._opaque(n) + k)
-            j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667)
+            j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667, ROUNDS)
             u = (mi.Float(word & 0xFFFF) + mi.Float(j0 >> 8) * to_unit) * (1.0 / 65536)
             v = (mi.Float(word >> 16) + mi.Float(j1 >> 8) * to_unit) * (1.0 / 65536)
             sx, sy = (dr.opaque(mi.Float, c) for c in d.shift)
@@ -590,7 +591,7 @@ def make_sampler_class(mi, dr):
             q, a, b = self._lane_pixels(idx, start, hint)
             word = dr.gather(mi.UInt32, words, idx >> 1)
             word = word >> ((idx & 1) << 4)
-            j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667)
+            j0, j1 = mi.sample_tea_32(idx, self.key + 0x6A09E667, ROUNDS)
             fx = (mi.Float(word & 0xFF) + mi.Float(j0 >> 8) * to_unit) * (1.0 / 256)
             fy = (mi.Float((word >> 8) & 0xFF) + mi.Float(j1 >> 8) * to_unit) * (1.0 / 256)
             qy = q // w
@@ -660,14 +661,14 @@ def make_sampler_class(mi, dr):
                 s, pixel, epoch = self.epoch % spp, 0, (self.epoch // spp) & 0xFFFF
             d = self.dim
             self.dim = d + 1
-            h0, h1 = mi.sample_tea_32(pixel + self.key, d + epoch * 0x10000)
+            h0, h1 = mi.sample_tea_32(pixel + self.key, d + epoch * 0x10000, ROUNDS)
             return h0, h1, s, pixel, d, epoch
 
         def _slot_code(self, point, j, pixel, d, epoch, spp):
             """The slot code of the listed emitter dimensions (module docs), else ``point``;
             ``spp`` the size of the pixel's sets (the pixel's film count in film mode)."""
             total = len(self.slots) * spp
-            g = mi.sample_tea_32(pixel + self.key, 0x5107 + epoch * 0x10000)[0]
+            g = mi.sample_tea_32(pixel + self.key, 0x5107 + epoch * 0x10000, ROUNDS)[0]
             if not jit:
                 if d not in self.slots:
                     return point
@@ -718,16 +719,15 @@ def make_sampler_class(mi, dr):
             if jit:
                 sx = mi.permute_kensler(col, m, seed * 0x51633E2D)
                 sy = mi.permute_kensler(row, n, seed * 0x02E5BE93)
-                # both jitters from one hash, its random word first: 4-round TEA with
-                # the point's index in v0 left the jitters of a pixel correlated
-                j0, j1 = mi.sample_tea_32(h1 ^ 0xA399D265, p)
+                # both jitters from one hash, its random word first
+                j0, j1 = mi.sample_tea_32(h1 ^ 0xA399D265, p, ROUNDS)
                 jx, jy = mi.Float(j0 >> 8) * to_unit, mi.Float(j1 >> 8) * to_unit
                 x = (mi.Float(col) + (mi.Float(sy) + jx) * (1.0 / n)) * (1.0 / m)
                 y = (mi.Float(row) + (mi.Float(sx) + jy) * (1.0 / m)) * (1.0 / n)
                 return mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
             sx = mi.permute_kensler(col, m, (seed * 0x51633E2D) & 0xFFFFFFFF)
             sy = mi.permute_kensler(row, n, (seed * 0x02E5BE93) & 0xFFFFFFFF)
-            j0, j1 = mi.sample_tea_32(h1 ^ 0xA399D265, p)
+            j0, j1 = mi.sample_tea_32(h1 ^ 0xA399D265, p, ROUNDS)
             jx, jy = (j0 >> 8) * to_unit, (j1 >> 8) * to_unit
             x = (col + (sy + jx) / n) / m
             y = (row + (sx + jy) / m) / n
@@ -760,7 +760,7 @@ def make_sampler_class(mi, dr):
             self._calls += 1
             h0, h1, s = self._lane()[:3]
             j = mi.permute_kensler(s, spp, h1, active) if jit else mi.permute_kensler(s, spp, h1)
-            jitter = mi.sample_tea_float32(h0, s + 0x51ED27)
+            jitter = mi.sample_tea_float32(h0, s + 0x51ED27, ROUNDS)
             u = (mi.Float(j) + jitter) * (1.0 / spp) if jit else (j + jitter) / spp
             return dr.minimum(u, _BELOW_ONE) if jit else min(u, _BELOW_ONE)
 
@@ -771,7 +771,7 @@ def make_sampler_class(mi, dr):
             Film mode)."""
             d = self.dim
             self.dim = d + 1
-            h0, h1 = mi.sample_tea_32(self.fl_q + self.key, d + self.epoch * 0x10000)
+            h0, h1 = mi.sample_tea_32(self.fl_q + self.key, d + self.epoch * 0x10000, ROUNDS)
             return h0, h1, self.fl_r, self.fl_n, self.fl_q, d
 
         def _film_next_2d(self, active):
@@ -790,7 +790,7 @@ def make_sampler_class(mi, dr):
                 # h0's top 24 bits: the set index takes at most its low 8 (BANK_SETS)
                 x = col * grid.y + _cyclic(b.x - col * grid.y, grid.y, h0)
                 y = row * grid.x + _cyclic(b.y - row * grid.x, grid.x, g0)
-                j0, j1 = mi.sample_tea_32(g1, r)                  # both jitters, one hash
+                j0, j1 = mi.sample_tea_32(g1, r, ROUNDS)          # both jitters, one hash
                 x = (x + mi.Float(j0 >> 8) * to_unit) / nf
                 y = (y + mi.Float(j1 >> 8) * to_unit) / nf
                 point = mi.Point2f(dr.minimum(x, _BELOW_ONE), dr.minimum(y, _BELOW_ONE))
@@ -811,7 +811,7 @@ def make_sampler_class(mi, dr):
             j = dr.gather(mi.UInt32, self.fperm, self.fl_boff + (h0 & self.fbank_mask) * n + r,
                           active)                                   # stratum of rank r
             j = _cyclic(mi.Float(j), mi.Float(n), h1)        # a uniform shift: every rank uniform
-            jitter = mi.sample_tea_float32(h0, r + 0x51ED27)
+            jitter = mi.sample_tea_float32(h0, r + 0x51ED27, ROUNDS)
             return dr.minimum((j + jitter) / mi.Float(n), _BELOW_ONE)
 
         # -- copies --------------------------------------------------------------------

@@ -23,6 +23,8 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from trihex.runtime.cmj import TEA_ROUNDS as ROUNDS
+
 _BELOW_ONE = float(1.0 - 2.0 ** -24)
 
 
@@ -65,7 +67,7 @@ def permute(i: "mi.UInt32", n: "mi.UInt32", key: "mi.UInt32") -> "mi.UInt32":
 def sample_1d(rank: "mi.UInt32", n: "mi.UInt32", key: "mi.UInt32") -> "mi.Float":
     """Stratum ``permute(rank, n, key)`` of n, jittered uniformly inside it."""
     j = permute(rank, n, key)
-    jitter = mi.sample_tea_float32(key, rank + 0x51ED27)
+    jitter = mi.sample_tea_float32(key, rank + 0x51ED27, ROUNDS)
     return dr.minimum((mi.Float(j) + jitter) / mi.Float(n), _BELOW_ONE)
 
 

@@ -36,6 +36,12 @@ MAX_ASPECT = 2
 #: multijitter's by 1.9 % at n = 64 (0.994 with 256, 1.001 with 1024; docs/results.md).
 #: At most 256: the kernel picks the set by a hash's low 8 bits, a shift by its top 24.
 BANK_SETS = 256
+#: TEA rounds of the samplers' hashes keyed by counters (pixel, dimension, rank, sample
+#: index; ``trihex.plugins.sampler``, ``trihex.plugins.strata``). With Mitsuba's default of
+#: 4, neighbouring pixels' hashes correlate (0.44 for the first word of (pixel + key,
+#: dimension)) and so do a pixel's jitters (0.09-0.46); from 5 rounds on none is above
+#: the test's noise (results, "Box filter (per-pixel mode)").
+TEA_ROUNDS = 6
 
 
 def cmj_grid(n: int) -> tuple[int, int]:
