@@ -41,7 +41,7 @@ BANK_SETS = 256
 #: 4, neighbouring pixels' hashes correlate (0.44 for the first word of (pixel + key,
 #: dimension)) and so do a pixel's jitters (0.09-0.46); from 5 rounds on none is above
 #: the test's noise (results, "Box filter (per-pixel mode)").
-TEA_ROUNDS = 6
+TEA_ROUNDS = 5
 
 
 def cmj_grid(n: int) -> tuple[int, int]:
