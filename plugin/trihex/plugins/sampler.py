@@ -195,6 +195,19 @@ def make_sampler_class(mi, dr):
     jit = dr.is_jit_v(mi.Float)
     to_unit = 2.0 ** -24
 
+    def _find(prefix, q, target, active):
+        """(q, prefix[q], prefix[q + 1]) per lane: from the hint q, the entry whose range
+        [prefix[q], prefix[q + 1]) of a prefix sum holds ``target`` (the film's lane
+        searches; ``active`` lanes only)."""
+        a = dr.gather(mi.UInt32, prefix, q, active)
+        b = dr.gather(mi.UInt32, prefix, q + 1, active)
+
+        def step(q, a, b):
+            return q + 1, b, dr.gather(mi.UInt32, prefix, q + 2)
+
+        return dr.while_loop((q, a, b), lambda q, a, b: active & (b <= target), step,
+                             labels=("q", "a", "b"), label="trihex_film_find")
+
     def _cyclic(v, period, bits):
         """(v + floor(period u)) mod period for an integer-valued Float v < period, u the top
         24 bits of the UInt32 ``bits``: a cyclic shift, uniform to within period / 2^24."""
@@ -462,7 +475,7 @@ def make_sampler_class(mi, dr):
             lanes = [jit_array(mi.UInt32, a, np.uint32) for a in lanes]
             ox, oy = self._opaque(d.offset[0]), self._opaque(d.offset[1])
             idx = dr.arange(mi.UInt32, w * h * n)
-            if len(lanes) == 4:
+            if self._aligned():
                 q, r, count = self._aligned_lanes(idx, *lanes)
             else:
                 q, a, b = self._lane_pixels(idx, *lanes)
@@ -505,14 +518,18 @@ def make_sampler_class(mi, dr):
             self.fl_q, self.fl_r, self.fl_n = q, r, count
             self.fl_boff = dr.gather(mi.UInt32, self.fbank_off, self.fl_n)
 
+        def _aligned(self) -> bool:
+            """Whether this pass's film tile lanes keep their own pixel's points first."""
+            return ALIGNED_SPW[0] <= self.spw <= ALIGNED_SPW[1]
+
         def _lane_tables(self, nq: np.ndarray) -> tuple[np.ndarray, ...]:
             """The host's tables of the lane layout for the pixel counts ``nq`` (uint32):
-            with ALIGNED_SPW[0] <= spw <= ALIGNED_SPW[1], (counts, excess prefix, shortfall
-            prefix, hint) for ``_aligned_lanes``; else pixel order, (start, hint) for
-            ``_lane_pixels`` (module docs, Film mode)."""
+            where ``_aligned``, (counts, excess prefix, shortfall prefix, hint) for
+            ``_aligned_lanes``; else pixel order, (start, hint) for ``_lane_pixels``
+            (module docs, Film mode)."""
             n = self.spw
             wh = len(nq)
-            if ALIGNED_SPW[0] <= n <= ALIGNED_SPW[1]:
+            if self._aligned():
                 over, under = np.maximum(nq, n) - n, np.maximum(nq, n) - nq
                 excess = np.zeros(wh + 1, np.uint32)        # lanes < 2^32: 4 bytes a pixel
                 np.cumsum(over, dtype=np.uint32, out=excess[1:])
@@ -537,15 +554,8 @@ def make_sampler_class(mi, dr):
             n_p = dr.gather(mi.UInt32, npix, block)
             own = i < n_p
             g = dr.gather(mi.UInt32, short, block, ~own) + i - n_p
-            q = dr.gather(mi.UInt32, hint, block, ~own)
-            e1 = dr.gather(mi.UInt32, excess, q + 1, ~own)
-
-            def step(q, e1):
-                return q + 1, dr.gather(mi.UInt32, excess, q + 2)
-
-            q, e1 = dr.while_loop((q, e1), lambda q, e1: ~own & (e1 <= g), step,
-                                  labels=("q", "e1"), label="trihex_film_excess")
-            r = dr.select(own, i, n + g - dr.gather(mi.UInt32, excess, q, ~own))
+            q, first, _ = _find(excess, dr.gather(mi.UInt32, hint, block, ~own), g, ~own)
+            r = dr.select(own, i, n + g - first)
             q = dr.select(own, block, q)
             return q, r, dr.select(own, n_p, dr.gather(mi.UInt32, npix, q, ~own))
 
@@ -553,16 +563,7 @@ def make_sampler_class(mi, dr):
             """(q, a, b) per lane: the pixel q holding lane idx in pixel order, and its
             lanes a .. b - 1 (``start``: the first lane of every pixel; ``hint``: the pixel
             holding lane P spw, the first lane of lane pixel P)."""
-            pixel = idx // self.spw
-            q = dr.gather(mi.UInt32, hint, pixel)
-            a = dr.gather(mi.UInt32, start, q)
-            b = dr.gather(mi.UInt32, start, q + 1)
-
-            def step(q, a, b):
-                return q + 1, b, dr.gather(mi.UInt32, start, q + 2)
-
-            return dr.while_loop((q, a, b), lambda q, a, b: b <= idx, step,
-                                 labels=("q", "a", "b"), label="trihex_film_pixel")
+            return _find(start, dr.gather(mi.UInt32, hint, idx // self.spw), idx, True)
 
         def _film_set_lanes(self) -> None:
             """This pass's film set (a fresh one per render seed and pass) as 2 bytes a lane,
