@@ -252,8 +252,8 @@ def test11_hashes_do_not_correlate_jitters(llvm):
     s = mi.load_dict({"type": "trihex", "sample_count": spp, "mode": "pixel"})
     s.seed(1, pixels * spp)
     s.next_2d()                                           # the film position
-    for p in (np.array(s.next_2d(), dtype=np.float64).T, np.array(s.next_2d()).T):
-        p = p.reshape(pixels, spp, 2)
+    for _ in range(2):                                    # two later dimensions
+        p = np.array(s.next_2d(), dtype=np.float64).T.reshape(pixels, spp, 2)
         cell = (np.floor(p[..., 0] * 2) + 2 * np.floor(p[..., 1] * 2)).astype(int)
         jx = (p[..., 0] * 4) % 1.0                           # x = (col + (sy + jx) / 2) / 2
         by_cell = np.take_along_axis(jx, np.argsort(cell, axis=1), axis=1)   # cells 0..3
